@@ -1,0 +1,1 @@
+fro_module(calib DEPS fro::core)

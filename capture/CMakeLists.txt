@@ -1,0 +1,1 @@
+fro_module(capture DEPS fro::core)

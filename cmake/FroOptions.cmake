@@ -1,0 +1,28 @@
+# Build options. Defaults give a binary that valgrind can run: x86-64-v3 (AVX2, FMA), never -march=native.
+option(FRO_NATIVE "Add -march=native (benchmarks only; valgrind dies with SIGILL on AVX-512 code)" OFF)
+set(FRO_SANITIZE "" CACHE STRING "Comma-separated sanitizers, e.g. address,undefined or thread")
+option(FRO_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(FRO_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
+option(FRO_BUILD_FUZZERS "Build libFuzzer targets (needs clang)" OFF)
+option(FRO_WERROR "Treat warnings as errors" OFF)
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+if(FRO_WERROR)
+  add_compile_options(-Werror)
+endif()
+
+if(FRO_NATIVE)
+  add_compile_options(-march=native)
+else()
+  add_compile_options(-march=x86-64-v3)
+endif()
+
+if(FRO_SANITIZE)
+  string(REPLACE "," ";" _fro_sanitizers "${FRO_SANITIZE}")
+  foreach(_s IN LISTS _fro_sanitizers)
+    add_compile_options(-fsanitize=${_s})
+    add_link_options(-fsanitize=${_s})
+  endforeach()
+  add_compile_options(-fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_compile_definitions(FRO_SANITIZED=1)
+endif()

@@ -1,0 +1,1 @@
+fro_module(daemon DEPS fro::core)

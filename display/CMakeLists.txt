@@ -1,0 +1,1 @@
+fro_module(display DEPS fro::core)

@@ -1,0 +1,1 @@
+fro_module(firmware_host DEPS fro::core)

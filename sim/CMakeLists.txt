@@ -1,0 +1,1 @@
+fro_module(sim DEPS fro::core)

@@ -1,0 +1,1 @@
+fro_module(solver DEPS fro::core)

@@ -1,0 +1,1 @@
+fro_test(core LIBS fro::core)

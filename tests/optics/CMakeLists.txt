@@ -1,0 +1,1 @@
+fro_test(optics LIBS fro::optics)
