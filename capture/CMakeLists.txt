@@ -1,1 +1,1 @@
-fro_module(capture DEPS fro::core)
+fro_module(capture DEPS fro::core ${OpenCV_LIBS} SUBDIRS aravis v4l2)
