@@ -28,6 +28,10 @@ add_subdirectory(capture)
 add_subdirectory(firmware-host)
 add_subdirectory(sim)
 add_subdirectory(calib)
+# rig/: assembles a rig from its config (backends by URI, sim included); used by tools and daemon.
+if(EXISTS ${PROJECT_SOURCE_DIR}/rig/CMakeLists.txt)
+  add_subdirectory(rig)
+endif()
 add_subdirectory(daemon)
 add_subdirectory(tools)
 

@@ -16,3 +16,6 @@ file(GLOB FRO_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fro/*.c
 add_executable(fro ${FRO_TOOL_SOURCES})
 target_link_libraries(fro PRIVATE fro::cli fro::plot fro::core fro::optics fro::solver fro::display fro::capture
   fro::firmware_host fro::sim fro::calib ${OpenCV_LIBS})
+if(TARGET fro_rig)
+  target_link_libraries(fro PRIVATE fro::rig)
+endif()
