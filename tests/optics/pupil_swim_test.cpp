@@ -108,8 +108,10 @@ TEST(PupilSwim, ClosedFormAgreesWithTracedAcrossTheDomain) {
   auto err = compare_closed_form_with_traced({1.0, 0.4, 0.0125, {}}, 60.0, 61);
   ASSERT_TRUE(err.ok());
   // Measured bound, recorded in docs/OPTICS.md; the test guards against regressions of the formula.
-  EXPECT_LT(err->max_abs_diff_x_deg, 0.01);
-  EXPECT_LT(err->max_abs_diff_y_deg, 0.05);
+  // Measured 8.5e-6 deg on both axes (docs/OPTICS.md); a wrong sign or factor moves it by >1e-3.
+  EXPECT_LT(err->max_abs_diff_x_deg, 2e-5);
+  EXPECT_LT(err->max_abs_diff_y_deg, 2e-5);
+  EXPECT_GT(err->max_abs_diff_x_deg, 0.0);  // the traced geometry has the r^2 d1 d2 term Eq. 1 lacks
 }
 
 TEST(LossMap, IsSymmetricAndOneAtTheCentre) {

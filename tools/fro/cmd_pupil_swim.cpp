@@ -23,6 +23,8 @@ class PupilSwimCommand final : public cli::Command {
     o.option("--gaze-y-deg", &gaze_y_, "Vertical gaze theta_y, degrees (positive looks up)");
     o.option("--map", &map_path_, "Also draw the resolution-loss map over (theta_x, theta_y) to this PNG");
     o.option("--map-max-deg", &map_max_, "Half-extent of the map's gaze axes, degrees");
+    o.option("--compare-max-deg", &compare_max_,
+             "Also report the largest |Eq. 1 - traced| over gazes in [-M, M]^2 (121 x 121 grid)");
   }
   int run(const cli::Context& ctx) override {
     Result<nlohmann::json> out = compute();
@@ -70,6 +72,14 @@ class PupilSwimCommand final : public cli::Command {
         {"max_cpd_y", rep.max_cpd_y},
         {"resolution_loss", rep.resolution_loss},
     };
+    if (compare_max_ > 0) {
+      FRO_ASSIGN_OR_RETURN(optics::ClosedFormError e, optics::compare_closed_form_with_traced(in, compare_max_, 121));
+      j["closed_vs_traced"] = {{"max_gaze_deg", compare_max_},
+                               {"max_abs_diff_x_deg", e.max_abs_diff_x_deg},
+                               {"at_x_gaze_deg", {e.at_x.theta_x_deg, e.at_x.theta_y_deg}},
+                               {"max_abs_diff_y_deg", e.max_abs_diff_y_deg},
+                               {"at_y_gaze_deg", {e.at_y.theta_x_deg, e.at_y.theta_y_deg}}};
+    }
     if (!map_path_.empty()) {
       FRO_ASSIGN_OR_RETURN(optics::LossMap map, optics::resolution_loss_map(in, sampling, map_max_, map_max_, 121, 121));
       plot::HeatMap hm;
@@ -89,7 +99,7 @@ class PupilSwimCommand final : public cli::Command {
   }
 
   std::string fov_ = "38x19", res_ = "700x350", layers_ = "1.0,0.4", map_path_;
-  double axis_mm_ = 12.5, gaze_x_ = 10.0, gaze_y_ = 0.0, map_max_ = 30.0;
+  double axis_mm_ = 12.5, gaze_x_ = 10.0, gaze_y_ = 0.0, map_max_ = 30.0, compare_max_ = 0.0;
 };
 
 }  // namespace
