@@ -8,7 +8,6 @@
 #pragma once
 
 #include <array>
-#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -21,6 +20,7 @@
 
 #include "capture/camera.h"
 #include "core/status.h"
+#include "display/gamma.h"
 #include "display/panel.h"
 #include "optics/layer_stack.h"
 #include "optics/sampling.h"
@@ -67,6 +67,10 @@ struct SimOptions {
   double frame_rate_hz = 30.0;  // the device clock of free-run frames (timestamps are simulated)
 
   std::optional<Background> background;
+  // Panels the beam splitter mirrors left-right (indexed by layer; missing entries: not mirrored). The
+  // display pipeline's PanelOutputConfig::mirror_x must match for the image to come out upright.
+  std::vector<bool> mirror_x;
+  display::TransferFunction panel_transfer = display::TransferFunction::kSrgb;
 
   // The sensor as an ImageSampling: fov = 2 atan(size / 2 f) on each axis.
   optics::ImageSampling sensor_sampling() const;
@@ -80,8 +84,6 @@ Status validate(const SimOptions& options);
 // options (keys: seed, eye, noise, imperfections, bayer|mono, fast|raytrace). Unknown keys are refused.
 Result<SimOptions> parse_sim_spec(const std::string& spec);
 
-enum Channel { kRed = 0, kGreen = 1, kBlue = 2 };  // index of ChannelImaging arrays (BGR image index = 2 - c)
-
 // How the optics image one colour channel of one layer, relative to the reference channel green, in
 // panel pixels about the panel centre k = ((W - 1) / 2, (H - 1) / 2) (docs/ALIGNMENT.md):
 // the content shown at panel pixel x appears at y = k + m (x - k) + t.
@@ -93,10 +95,13 @@ struct ChannelImaging {
 struct LayerTruth {
   double depth_error_d = 0.0;  // the virtual image stands at nominal + error diopters
   double rotation_deg = 0.0;   // of the whole layer's image about k, counter-clockwise as seen (all channels)
-  std::array<ChannelImaging, 3> channel;  // [kRed, kGreen, kBlue]; green is the identity by definition
+  // Indexed by display::Channel (r, g, b; display::bgr_index() gives the image plane); green is the
+  // identity by definition.
+  std::array<ChannelImaging, 3> channel;
   double black_level_nits = 0.0;    // light of a pixel showing 0
   double max_luminance_nits = 0.0;  // light of a pixel showing 255 (above the black level)
-  double gamma = 2.2;               // the panel decodes v / 255 to linear as (v / 255)^gamma
+  // The panel decodes a code c to linear light decode(c / 255), display/gamma.h (sRGB by default).
+  display::TransferFunction transfer = display::TransferFunction::kSrgb;
 };
 
 struct CameraTruth {
@@ -181,9 +186,9 @@ class SimRig : public std::enable_shared_from_this<SimRig> {
 // Registers the "sim" camera ("sim:") and panels ("sim:0", "sim:1") of one rig.
 void add_backends(std::shared_ptr<SimRig> rig, capture::CameraRegistry& cameras, display::PanelRegistry& panels);
 
-// Light of a display-encoded value (0..255) under a layer's photometry, in nits, at full brightness.
-inline double panel_luminance_nits(const LayerTruth& t, double code_0_255) {
-  return t.black_level_nits + t.max_luminance_nits * std::pow(code_0_255 / 255.0, t.gamma);
+// Light of a display-encoded code under a layer's photometry, in nits, at full brightness.
+inline double panel_luminance_nits(const LayerTruth& t, uint8_t code) {
+  return t.black_level_nits + t.max_luminance_nits * display::decode_8bit(code, t.transfer);
 }
 
 }  // namespace fro::sim
