@@ -1,0 +1,93 @@
+// The forward model P: layer images -> retinal images of every view, and its adjoint. One interface
+// for the exact model (the ray-approximated PSF, optics.md) and the fast one (a disk blur per layer and
+// focus, then a homography warp per layer and gaze along the chief ray).
+//
+// Buffers are single-channel float. x holds the layers one after another (layer j at
+// layer_offset(j), row-major in its own sampling). y holds, view after view, only the kept retinal
+// rows of each view (the "squeezed" projection: step weights drop zero-weight rows).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/status.h"
+#include "optics/layer_stack.h"
+#include "optics/viewer.h"
+
+namespace fro::solver {
+
+// One retinal image the model renders: a pupil (centre and orientation), a focus, pupil samples.
+// For an eye: pupil = optics::pupil_centre(eye, gaze), rotation = gaze_rotation(gaze). For a pinhole
+// view of light-field synthesis: pupil = a point of the eye-box, rotation = identity, focus 0, one
+// sample at the centre.
+struct View {
+  optics::Gaze gaze;
+  double focus_d = 0;
+  optics::Vec3 pupil = optics::Vec3::Zero();
+  optics::Mat3 rotation = optics::Mat3::Identity();
+  std::vector<optics::PupilSample> samples{{0.0, 0.0}};
+};
+// The eye's view for a gaze and focus.
+View eye_view(const optics::ViewerModel& eye, const optics::Gaze& gaze, double focus_d, int pupil_samples);
+
+enum class ModelKind { kExact, kFast };
+std::string to_string(ModelKind kind);
+Result<ModelKind> parse_model_kind(const std::string& text);
+
+struct ModelSetup {
+  optics::LayerStack stack;
+  optics::ImageSampling retina;
+  std::vector<View> views;
+  // Retinal pixel indices (row-major in `retina`) kept in every view, ascending. Empty: all pixels.
+  std::vector<std::int32_t> kept_rows;
+  // exact: precompute the merged sparse rows when they fit in this many bytes, else stay matrix-free.
+  std::uint64_t precompute_budget_bytes = 0;
+};
+Status validate(const ModelSetup& setup);
+
+class ForwardModel {
+ public:
+  virtual ~ForwardModel() = default;
+  virtual std::string name() const = 0;
+
+  const ModelSetup& setup() const { return setup_; }
+  int num_layers() const { return static_cast<int>(setup_.stack.layers.size()); }
+  int num_views() const { return static_cast<int>(setup_.views.size()); }
+  std::int64_t layer_offset(int j) const { return layer_offsets_[j]; }
+  std::int64_t cols() const { return layer_offsets_.back(); }         // size of x
+  std::int64_t rows_per_view() const { return static_cast<std::int64_t>(kept_rows_.size()); }
+  std::int64_t rows() const { return rows_per_view() * num_views(); }  // size of y
+  std::int64_t view_offset(int view) const { return rows_per_view() * view; }
+  // The kept retinal pixel indices of a view (the same for every view of one model).
+  const std::vector<std::int32_t>& kept_rows(int /*view*/) const { return kept_rows_; }
+
+  // y = P x (overwrites y).
+  virtual void apply(const float* x, float* y) const = 0;
+  // x = P^T y (overwrites x).
+  virtual void adjoint(const float* y, float* x) const = 0;
+  // What SART needs: P 1 and P^T w (w = per-row weights, or all ones when null).
+  virtual std::vector<float> row_sums() const;
+  virtual std::vector<float> column_sums(const float* row_weights) const;
+
+  // Bytes the model holds (precomputed rows, kernels, geometry).
+  virtual std::uint64_t memory_bytes() const = 0;
+  // Seconds spent building it.
+  double setup_seconds() const { return setup_seconds_; }
+
+ protected:
+  explicit ForwardModel(ModelSetup setup);
+  ModelSetup setup_;
+  std::vector<std::int64_t> layer_offsets_;
+  std::vector<std::int32_t> kept_rows_;
+  double setup_seconds_ = 0;
+};
+
+// Estimated bytes of the model (before building it), for the memory check.
+std::uint64_t estimate_model_bytes(ModelKind kind, const ModelSetup& setup);
+
+// Builds a model; refuses bad setups. The exact model precomputes its rows when they fit.
+Result<std::unique_ptr<ForwardModel>> make_forward_model(ModelKind kind, ModelSetup setup);
+
+}  // namespace fro::solver

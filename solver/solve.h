@@ -1,0 +1,120 @@
+// Layer decomposition: FRO (all gazes, weighted), RO (gaze 0 only), LFS (pinhole views across the
+// eye-box, in metric units) and linear depth-weighted blending (closed form). Each colour channel is
+// solved on its own; a grey scene once. Layers are additive (the design leaves room for attenuating
+// layers: the log-domain solve would sit behind the same ForwardModel).
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/status.h"
+#include "solver/forward_model.h"
+#include "solver/problem.h"
+#include "solver/scene.h"
+
+namespace fro::solver {
+
+enum class Method { kFro, kRo, kLfs, kBlend };
+std::string to_string(Method m);
+Result<Method> parse_method(const std::string& text);
+
+// sart: the paper's SART with relaxation and [0,1] bounds. fista: accelerated projected gradient
+// (FISTA with adaptive restart), step 1/L with L from a few power iterations.
+enum class SolverKind { kSart, kFista };
+std::string to_string(SolverKind s);
+Result<SolverKind> parse_solver_kind(const std::string& text);
+
+// Where the iterations start. kAuto: linear blending for fro/ro/lfs (optics.md "measured caution":
+// pixels that no fovea sees keep their start, so the start must be a sensible image); kWarm: the
+// layers in SolveOptions::warm_start (a previous solution).
+enum class StartKind { kAuto, kZero, kHalf, kBlend, kWarm };
+std::string to_string(StartKind s);
+Result<StartKind> parse_start_kind(const std::string& text);
+
+struct SolveOptions {
+  Method method = Method::kFro;
+  ModelKind model = ModelKind::kExact;
+  SolverKind solver = SolverKind::kSart;
+  int iterations = 100;
+  double relaxation = 1.0;  // SART's lambda, in (0, 2)
+  // Stop early when the relative drop of the residual over one iteration is below this (0: never).
+  double tolerance = 0.0;
+  StartKind start = StartKind::kAuto;
+  std::vector<cv::Mat> warm_start;  // kWarm: one image per layer, CV_32FC1 or CV_32FC3, layer sizes
+  // lfs: an n x n grid of pinholes spanning the eye-box (metres, full width).
+  int lfs_views_per_side = 5;
+  double eyebox_m = 0.010;
+  int threads = 0;  // OpenMP threads; 0: the runtime's default
+  // Polled once per iteration; returning true ends the solve with Termination::kCancelled.
+  std::function<bool()> cancel;
+};
+Status validate(const SolveOptions& options);
+
+enum class Termination { kIterationLimit, kConverged, kCancelled, kClosedForm };
+std::string to_string(Termination t);
+
+struct MemoryEstimate {
+  std::uint64_t targets_bytes = 0;
+  std::uint64_t model_bytes = 0;
+  std::uint64_t work_bytes = 0;
+  std::uint64_t total() const { return targets_bytes + model_bytes + work_bytes; }
+};
+// The estimate for a solve; resource_exhausted when it exceeds the budget. Allocates nothing.
+Result<MemoryEstimate> estimate_memory(const ProblemSpec& spec, const SolveOptions& options, int channels);
+
+struct SolveSummary {
+  std::string method, model, solver, start;
+  Termination termination = Termination::kIterationLimit;
+  int iterations = 0;   // iterations run (per channel)
+  int channels = 1;
+  // Weighted RMS residual sqrt(|W (b - P l)|^2 / rows) after each iteration, channel 0 (the first
+  // entry is the start's).
+  std::vector<double> residual_history;
+  std::int64_t rows = 0, cols = 0;  // of the (squeezed) problem per channel
+  int views = 0;
+  std::vector<double> focal_depths_d;
+  double setup_s = 0;   // model build and targets
+  double solve_s = 0;   // iterations
+  double time_s = 0;    // all of it
+  MemoryEstimate memory;
+  std::uint64_t peak_memory_estimate_bytes = 0;
+};
+
+struct SolveResult {
+  std::vector<cv::Mat> layers;  // one per layer in rig order, CV_32FC1 or CV_32FC3, linear in [0, 1]
+  SolveSummary summary;
+};
+
+// Validates spec and options, estimates memory (refusing before allocation), renders the targets,
+// builds the model, and solves.
+Result<SolveResult> solve(const Scene& scene, const ProblemSpec& spec, const SolveOptions& options);
+
+// For repeated solves with one geometry (streaming): the model is built once; each solve renders the
+// scene's targets and runs the iterations, optionally warm-started from the previous layers.
+class Solver {
+ public:
+  static Result<std::unique_ptr<Solver>> create(const ProblemSpec& spec, const SolveOptions& options);
+  ~Solver();
+  // `warm_start`: overrides options.start with these layers when non-null.
+  Result<SolveResult> solve(const Scene& scene, const std::vector<cv::Mat>* warm_start = nullptr);
+  const ForwardModel* model() const;  // null for blend
+  const ProblemSpec& spec() const;
+  const SolveOptions& options() const;
+
+ private:
+  Solver();
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Linear depth-weighted blending (the closed-form baseline and the default start): the scene seen
+// from the resting pupil centre through each layer pixel, its colour split between the two layers
+// that bracket its depth in proportion to dioptric distance (nearest layer only outside the range).
+Result<std::vector<cv::Mat>> linear_blend(const Scene& scene, const optics::LayerStack& stack);
+
+}  // namespace fro::solver
