@@ -77,24 +77,26 @@ void accumulate_row(const BaselineSpec& spec, const ViewGeometry& view, const st
       if (!optics::hit_layer_pixel(ray, L, &pc)) continue;
       const int w = L.sampling.width, h = L.sampling.height;
       const std::int64_t base = layer_offsets[layer];
+      // The project's edge convention (solver/ray_geometry.h): a hit within half a pixel of the
+      // outermost centres reads the edge pixel (clamped); beyond that it reads black.
+      if (!(pc.col >= -0.5 && pc.col <= w - 0.5 && pc.row >= -0.5 && pc.row <= h - 0.5)) continue;
+      const double col = std::clamp(pc.col, 0.0, w - 1.0), rowc = std::clamp(pc.row, 0.0, h - 1.0);
       if (spec.interpolation == LayerInterpolation::kNearest) {
-        const double c = std::floor(pc.col + 0.5), r = std::floor(pc.row + 0.5);
-        if (c < 0 || r < 0 || c >= w || r >= h) continue;
-        acc->add(base + static_cast<std::int64_t>(r) * w + static_cast<std::int64_t>(c), 1.0);
+        const auto c = std::min<std::int64_t>(static_cast<std::int64_t>(std::floor(col + 0.5)), w - 1);
+        const auto r = std::min<std::int64_t>(static_cast<std::int64_t>(std::floor(rowc + 0.5)), h - 1);
+        acc->add(base + r * w + c, 1.0);
         continue;
       }
-      const double c0 = std::floor(pc.col), r0 = std::floor(pc.row);
-      const double fc = pc.col - c0, fr = pc.row - r0;
+      const std::int64_t c0 = std::min<std::int64_t>(static_cast<std::int64_t>(col), std::max(w - 2, 0));
+      const std::int64_t r0 = std::min<std::int64_t>(static_cast<std::int64_t>(rowc), std::max(h - 2, 0));
+      const double fc = w > 1 ? col - static_cast<double>(c0) : 0.0, fr = h > 1 ? rowc - static_cast<double>(r0) : 0.0;
       for (int dr = 0; dr < 2; ++dr) {
-        const double r = r0 + dr;
-        if (r < 0 || r >= h) continue;
         const double wr = dr ? fr : 1.0 - fr;
+        if (wr == 0) continue;  // also covers one-pixel-high layers (fr = 0)
         for (int dc = 0; dc < 2; ++dc) {
-          const double c = c0 + dc;
-          if (c < 0 || c >= w) continue;
           const double wgt = wr * (dc ? fc : 1.0 - fc);
           if (wgt == 0) continue;  // a hit exactly on a pixel centre adds no neighbour entries
-          acc->add(base + static_cast<std::int64_t>(r) * w + static_cast<std::int64_t>(c), wgt);
+          acc->add(base + (r0 + dr) * w + c0 + dc, wgt);
         }
       }
     }

@@ -15,6 +15,7 @@
 #pragma once
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include <Eigen/SparseCore>
@@ -27,7 +28,9 @@
 
 namespace fro::solver::baseline {
 
-// How a ray's hit on a layer becomes matrix entries.
+// How a ray's hit on a layer becomes matrix entries. Either way, a hit within half a pixel of the
+// outermost pixel centres reads the edge pixel, and a hit beyond reads black (adds nothing): the
+// convention of the solver's exact model (solver/ray_geometry.h), so that the two can be compared.
 enum class LayerInterpolation {
   kNearest,   // the pixel whose centre is nearest
   kBilinear,  // the four surrounding pixel centres
@@ -100,6 +103,21 @@ struct AssembledProjection {
     int pupil_samples = 0;  // after clipping to the disk
     double seconds = 0;
   } summary;
+
+  AssembledProjection() = default;
+  // Eigen 3.4's SparseMatrix has no move constructor: returning one through Result<> would copy the
+  // whole matrix (twice: 1.5 GB peak for the 500 MB offline matrix). Moves swap it instead.
+  AssembledProjection(AssembledProjection&& other) noexcept { *this = std::move(other); }
+  AssembledProjection& operator=(AssembledProjection&& other) noexcept {
+    matrix.swap(other.matrix);
+    rows.swap(other.rows);
+    row_weights.swap(other.row_weights);
+    layer_offsets.swap(other.layer_offsets);
+    summary = other.summary;
+    return *this;
+  }
+  AssembledProjection(const AssembledProjection&) = delete;
+  AssembledProjection& operator=(const AssembledProjection&) = delete;
 };
 
 // Assembles P, single-threaded (as the paper). Refuses (ResourceExhausted) before allocating when
