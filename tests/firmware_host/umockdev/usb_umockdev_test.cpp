@@ -1,0 +1,2 @@
+#include <gtest/gtest.h>
+TEST(Placeholder, Nothing) { GTEST_SKIP() << "written next"; }
