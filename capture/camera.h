@@ -13,6 +13,8 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -23,8 +25,12 @@ namespace fro::capture {
 enum class PixelFormat { kMono8, kMono16, kRgb8, kBayerRG8, kBayerGR8, kBayerGB8, kBayerBG8, kYuyv, kMjpeg };
 std::string_view pixel_format_name(PixelFormat f);  // SFNC names: "Mono8", "BayerRG8", "YUYV", "MJPEG"
 Result<PixelFormat> parse_pixel_format(std::string_view name);
+// Bits per sample of the decoded image: 16 for Mono16, 8 for the rest.
+int pixel_format_bits(PixelFormat f);
 
 enum class TriggerMode { kFreeRun, kSoftware, kHardware };
+std::string_view trigger_mode_name(TriggerMode mode);  // "free_run", "software", "hardware"
+Result<TriggerMode> parse_trigger_mode(std::string_view name);
 
 struct CameraSettings {
   std::optional<double> exposure_us;      // ExposureTime
@@ -35,7 +41,12 @@ struct CameraSettings {
   std::string trigger_source = "Software";  // or "Line0" for a hardware trigger
   std::optional<double> focus_d;          // lens focus in diopters, where the lens is motorised (sim)
   int buffer_count = 8;                   // stream buffer pool
+  std::optional<double> frame_rate_hz;    // AcquisitionFrameRate (free run); V4L2: the frame interval
 };
+
+// Checks the settings before any device is touched: finite positive exposure, finite gain, a region
+// with positive size and non-negative offsets, 1..64 buffers, a trigger source for a hardware trigger.
+Status validate(const CameraSettings& settings);
 
 // What the backend actually negotiated, which may differ from what was asked.
 struct CameraInfo {
@@ -45,6 +56,18 @@ struct CameraInfo {
   PixelFormat pixel_format = PixelFormat::kMono8;
   double exposure_us = 0, gain_db = 0;
   int bits_per_sample = 8;
+  // Added for the hardware backends (compatible extensions).
+  std::string vendor;
+  std::string serial;
+  int offset_x = 0, offset_y = 0;
+  TriggerMode trigger = TriggerMode::kFreeRun;
+  std::string trigger_source;             // as negotiated ("Software", "Line0"; empty in free run)
+  int buffer_count = 0;                   // buffers in the stream pool
+  double frame_rate_hz = 0;               // the device's nominal rate, 0 where unknown
+  std::string device_format;              // the device's own name for the format: "Mono8", V4L2 fourcc "YUYV"
+  int bytes_per_line = 0;                 // of the raw device buffer, where the device reports it
+  size_t payload_bytes = 0;               // of one raw frame as the device sends it
+  std::vector<std::string> available_formats;  // every format the device offers, in its own names
 };
 
 struct Frame {
@@ -60,6 +83,10 @@ struct CaptureStats {
   uint64_t dropped = 0;     // lost (frame-id gaps, buffer underruns)
   uint64_t incomplete = 0;  // arrived with missing packets; not delivered
   uint64_t timeouts = 0;
+  // Added for the hardware backends (compatible extensions).
+  uint64_t underruns = 0;        // the transport had no free buffer (Aravis), so a frame was lost
+  uint64_t missing_packets = 0;  // GigE Vision packets never received (after resends)
+  uint64_t resent_packets = 0;   // GigE Vision packets recovered by resend requests
 };
 
 class Camera {
