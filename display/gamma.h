@@ -50,7 +50,7 @@ Result<DitherMode> parse_dither_mode(const std::string& text, const std::string&
 // Encodes linear float samples to 8-bit codes quickly (tables built once), exactly as
 // encode_8bit() without dithering. With dithering, c = floor(255 encode(L) + t) for a threshold
 // t in [0, 1), so the expected code is 255 encode(L) (to within the table's error, under 0.01 code
-// for sRGB; near black, within 0.4 code for kGamma22, whose slope is infinite at 0).
+// for sRGB and gamma 2.2, whose slope is infinite at 0, away from the first few codes).
 class Encoder {
  public:
   explicit Encoder(TransferFunction tf = TransferFunction::kSrgb, DitherMode dither = DitherMode::kNone);
@@ -73,9 +73,9 @@ class Encoder {
   TransferFunction tf_;
   DitherMode dither_;
   static constexpr int kTableSize = 65536;
-  std::vector<uint8_t> code_table_;      // code of the lower edge of each linear bin
+  std::vector<uint8_t> code_table_;      // code at the lower edge of each bin of sqrt(linear)
   std::array<float, 257> thresholds_{};  // thresholds_[c]: smallest linear value with code >= c
-  std::vector<float> encoded_table_;     // 255 encode(L) at the bin edges (kTableSize + 1)
+  std::vector<float> encoded_table_;     // 255 encode(L) at the bin edges of sqrt(L) (kTableSize + 1)
   std::array<float, 256> decode_{};
 };
 

@@ -52,8 +52,7 @@ std::vector<cv::Point2d> dot_centres(const DotGridPattern& pattern);
 Result<cv::Mat> render_dot_grid(const DotGridPattern& pattern);
 
 // A grating I = mean + amplitude wave(2 pi ((x - kx) cos(a) + (y - ky) sin(a)) / period + phase),
-// k the image centre, wave = cos (sinusoidal) or sign(cos) (square, area-sampled at the edges is
-// not attempted: square gratings are point-sampled).
+// k the image centre, wave = cos (sinusoidal) or sign(cos) (square; point-sampled at pixel centres).
 struct GratingPattern {
   cv::Size size{700, 350};
   double period_px = 16.0;
