@@ -249,30 +249,34 @@ StatusReply SimFirmware::status_locked(int64_t now) const {
   return s;
 }
 
+bool SimFirmware::ReplyFault::take(MessageType reply) {
+  if (count <= 0) return false;
+  if (only && reply != reply_type(*only)) return false;
+  --count;
+  return true;
+}
+
 void SimFirmware::send(const Frame& frame, bool is_reply) {
   Frame f = frame;
+  bool corrupt = false, truncate = false;
   if (is_reply) {
     ++stats_.replies_sent;
-    if (drop_replies_ > 0) {
-      --drop_replies_;
+    if (drop_.take(f.type)) {
       ++stats_.replies_dropped;
       return;
     }
-    if (wrong_seq_ > 0) {
-      --wrong_seq_;
-      f.seq = static_cast<uint16_t>(f.seq + 1);
-    }
+    if (wrong_seq_.take(f.type)) f.seq = static_cast<uint16_t>(f.seq + 1);
+    corrupt = corrupt_.take(f.type);
+    truncate = truncate_.take(f.type);
   }
   std::vector<uint8_t> bytes = encode_frame(f);
-  if (corrupt_ > 0) {
-    --corrupt_;
+  if (corrupt) {
     ++stats_.frames_corrupted;
     // Any byte after the sync: the CRC no longer matches (the frame is dropped by the host).
     const size_t at = 2 + std::uniform_int_distribution<size_t>(0, bytes.size() - 3)(rng_);
     bytes[at] ^= static_cast<uint8_t>(1u << std::uniform_int_distribution<int>(0, 7)(rng_));
   }
-  if (truncate_ > 0) {
-    --truncate_;
+  if (truncate) {
     ++stats_.frames_corrupted;
     bytes.resize(bytes.size() / 2);
   }
@@ -341,25 +345,25 @@ void SimFirmware::inject_stall(double fraction) {
   std::lock_guard lock(mutex_);
   stage_.inject_stall(fraction);
 }
-void SimFirmware::drop_replies(int n) {
+void SimFirmware::drop_replies(int n, std::optional<MessageType> only) {
   std::lock_guard lock(mutex_);
-  drop_replies_ = n;
+  drop_ = {n, only};
 }
 void SimFirmware::set_unresponsive(bool on) {
   std::lock_guard lock(mutex_);
   unresponsive_ = on;
 }
-void SimFirmware::corrupt_frames(int n) {
+void SimFirmware::corrupt_replies(int n, std::optional<MessageType> only) {
   std::lock_guard lock(mutex_);
-  corrupt_ = n;
+  corrupt_ = {n, only};
 }
-void SimFirmware::truncate_frames(int n) {
+void SimFirmware::truncate_replies(int n, std::optional<MessageType> only) {
   std::lock_guard lock(mutex_);
-  truncate_ = n;
+  truncate_ = {n, only};
 }
-void SimFirmware::wrong_seq_replies(int n) {
+void SimFirmware::wrong_seq_replies(int n, std::optional<MessageType> only) {
   std::lock_guard lock(mutex_);
-  wrong_seq_ = n;
+  wrong_seq_ = {n, only};
 }
 void SimFirmware::drop_events(int n) {
   std::lock_guard lock(mutex_);

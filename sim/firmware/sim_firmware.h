@@ -93,16 +93,18 @@ class SimFirmware final : public firmware::BulkDeviceModel {
   void replug();
   // The next motion stalls after `fraction` of its duration (FAULT event, homed cleared).
   void inject_stall(double fraction = 0.5);
-  // Acts on the next `n` requests but their replies are lost.
-  void drop_replies(int n);
+  // The reply faults below hit the next `n` replies, or with `only`, the next `n` replies to that
+  // request type (so a test can aim at the MOVE and not the status read before it).
+  // Acts on the requests, but their replies are lost.
+  void drop_replies(int n, std::optional<firmware::MessageType> only = std::nullopt);
   // Neither acts nor answers while on (a hung firmware).
   void set_unresponsive(bool on);
-  // Flips one (seeded) byte of each of the next `n` frames sent, CRC left as it was.
-  void corrupt_frames(int n);
-  // Sends only the first half of each of the next `n` frames.
-  void truncate_frames(int n);
+  // Flips one (seeded) bit of each of the next `n` replies, CRC left as it was.
+  void corrupt_replies(int n, std::optional<firmware::MessageType> only = std::nullopt);
+  // Sends only the first half of each of the next `n` replies.
+  void truncate_replies(int n, std::optional<firmware::MessageType> only = std::nullopt);
   // Sends the next `n` replies with seq + 1.
-  void wrong_seq_replies(int n);
+  void wrong_seq_replies(int n, std::optional<firmware::MessageType> only = std::nullopt);
   // Loses the next `n` events.
   void drop_events(int n);
   // Power cycle: forgets the session and the reply cache; the stage stops and is not homed.
@@ -145,7 +147,14 @@ class SimFirmware final : public firmware::BulkDeviceModel {
   bool unplugged_ = false;
   std::optional<int64_t> replug_at_ns_;
   bool unresponsive_ = false;
-  int drop_replies_ = 0, corrupt_ = 0, truncate_ = 0, wrong_seq_ = 0, drop_events_ = 0;
+  struct ReplyFault {
+    int count = 0;
+    std::optional<firmware::MessageType> only;  // a request type
+    // Consumes one use when it applies to a reply of `reply_type`.
+    bool take(firmware::MessageType reply_type);
+  };
+  ReplyFault drop_, corrupt_, truncate_, wrong_seq_;
+  int drop_events_ = 0;
 };
 
 // The in-memory transport to a SimFirmware: write hands bytes over, read waits on the firmware's
