@@ -9,6 +9,7 @@
 #include "core/status.h"
 #include "optics/layer_stack.h"
 #include "optics/viewer.h"
+#include "solver/forward_model.h"
 #include "solver/scene.h"
 
 namespace fro::solver {
@@ -27,7 +28,6 @@ Result<cv::Mat> render_target(const Scene& scene, std::pair<double, double> defa
                               const optics::ImageSampling& retina, int pupil_samples);
 
 // The same for an arbitrary view (light-field synthesis pinholes use this).
-struct View;
 Result<cv::Mat> render_target_view(const Scene& scene, std::pair<double, double> default_fov_deg, const View& view,
                                    const optics::ImageSampling& retina);
 

@@ -1,0 +1,534 @@
+#include "solver/solve.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+
+#include <opencv2/imgproc.hpp>
+
+#include "solver/ray_geometry.h"
+#include "solver/targets.h"
+
+namespace fro::solver {
+
+namespace {
+double now_s() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+}  // namespace
+
+std::string to_string(Method m) {
+  switch (m) {
+    case Method::kFro: return "fro";
+    case Method::kRo: return "ro";
+    case Method::kLfs: return "lfs";
+    case Method::kBlend: return "blend";
+  }
+  return "?";
+}
+Result<Method> parse_method(const std::string& t) {
+  if (t == "fro") return Method::kFro;
+  if (t == "ro") return Method::kRo;
+  if (t == "lfs") return Method::kLfs;
+  if (t == "blend") return Method::kBlend;
+  return InvalidArgument("method: expected fro|ro|lfs|blend, got '" + t + "'");
+}
+std::string to_string(SolverKind s) { return s == SolverKind::kSart ? "sart" : "fista"; }
+Result<SolverKind> parse_solver_kind(const std::string& t) {
+  if (t == "sart") return SolverKind::kSart;
+  if (t == "fista") return SolverKind::kFista;
+  return InvalidArgument("solver: expected sart|fista, got '" + t + "'");
+}
+std::string to_string(StartKind s) {
+  switch (s) {
+    case StartKind::kAuto: return "auto";
+    case StartKind::kZero: return "zero";
+    case StartKind::kHalf: return "half";
+    case StartKind::kBlend: return "blend";
+    case StartKind::kWarm: return "warm";
+  }
+  return "?";
+}
+Result<StartKind> parse_start_kind(const std::string& t) {
+  if (t == "auto") return StartKind::kAuto;
+  if (t == "zero") return StartKind::kZero;
+  if (t == "half") return StartKind::kHalf;
+  if (t == "blend") return StartKind::kBlend;
+  if (t == "warm") return StartKind::kWarm;
+  return InvalidArgument("start: expected auto|zero|half|blend|warm, got '" + t + "'");
+}
+std::string to_string(Termination t) {
+  switch (t) {
+    case Termination::kIterationLimit: return "iteration_limit";
+    case Termination::kConverged: return "converged";
+    case Termination::kCancelled: return "cancelled";
+    case Termination::kClosedForm: return "closed_form";
+  }
+  return "?";
+}
+
+Status validate(const SolveOptions& o) {
+  if (o.iterations < 0 || o.iterations > 100000)
+    return InvalidArgument("iterations: must be in [0, 100000], got " + std::to_string(o.iterations));
+  if (!(o.relaxation > 0 && o.relaxation < 2))
+    return InvalidArgument("relaxation: SART's lambda must be in (0, 2), got " + std::to_string(o.relaxation));
+  if (o.solver == SolverKind::kFista && o.relaxation > 1)
+    return InvalidArgument("relaxation: FISTA's step must be in (0, 1] (the SART-preconditioned Lipschitz bound), got " +
+                           std::to_string(o.relaxation));
+  if (!(o.tolerance >= 0 && o.tolerance < 1)) return InvalidArgument("tolerance: must be in [0, 1), got " + std::to_string(o.tolerance));
+  if (o.start == StartKind::kWarm && o.warm_start.empty())
+    return InvalidArgument("start: warm needs warm_start layers (a previous solution)");
+  if (o.lfs_views_per_side < 1 || o.lfs_views_per_side > 32)
+    return InvalidArgument("lfs_views_per_side: must be in [1, 32], got " + std::to_string(o.lfs_views_per_side));
+  if (!(o.eyebox_m >= 0 && o.eyebox_m < 0.1)) return InvalidArgument("eyebox_m: must be in [0, 0.1) m, got " + std::to_string(o.eyebox_m));
+  if (o.threads < 0 || o.threads > 1024) return InvalidArgument("threads: must be in [0, 1024], got " + std::to_string(o.threads));
+  return Status::Ok();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Linear depth-weighted blending.
+
+namespace {
+
+// Weight of each layer for content at depth d: split between the two distinct layer depths that
+// bracket d, in proportion to dioptric distance; the nearest depth alone outside the range; layers
+// at one depth share equally.
+std::vector<double> blend_weights(const optics::LayerStack& stack, double d) {
+  std::vector<double> depths;
+  for (const auto& l : stack.layers) depths.push_back(l.depth_d);
+  std::vector<double> distinct = depths;
+  std::sort(distinct.begin(), distinct.end());
+  distinct.erase(std::unique(distinct.begin(), distinct.end()), distinct.end());
+  std::vector<double> wd(distinct.size(), 0.0);
+  if (distinct.size() == 1 || d <= distinct.front()) {
+    wd.front() = 1;
+  } else if (d >= distinct.back()) {
+    wd.back() = 1;
+  } else {
+    size_t k = 0;
+    while (!(d >= distinct[k] && d <= distinct[k + 1])) ++k;
+    const double t = (d - distinct[k]) / (distinct[k + 1] - distinct[k]);
+    wd[k] = 1 - t;
+    wd[k + 1] = t;
+  }
+  std::vector<double> w(depths.size(), 0.0);
+  for (size_t i = 0; i < distinct.size(); ++i) {
+    const auto n = std::count(depths.begin(), depths.end(), distinct[i]);
+    for (size_t j = 0; j < depths.size(); ++j)
+      if (depths[j] == distinct[i]) w[j] = wd[i] / static_cast<double>(n);
+  }
+  return w;
+}
+
+}  // namespace
+
+Result<std::vector<cv::Mat>> linear_blend(const Scene& scene, const optics::LayerStack& stack) {
+  FRO_RETURN_IF_ERROR(validate(scene));
+  FRO_RETURN_IF_ERROR(optics::validate(stack));
+  const int channels = scene.channels();
+  std::vector<cv::Mat> layers;
+  const auto fov = detail::rig_fov(stack);
+  // Order planes front to back, as the target renderer does.
+  std::vector<size_t> order(scene.planes.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return scene.planes[a].depth_d > scene.planes[b].depth_d; });
+  for (size_t j = 0; j < stack.layers.size(); ++j) {
+    const auto& ls = stack.layers[j].sampling;
+    cv::Mat out(ls.height, ls.width, CV_MAKETYPE(CV_32F, channels), cv::Scalar::all(0));
+    View origin;  // pinhole at the resting pupil centre, looking along +z
+    const size_t n = static_cast<size_t>(ls.pixel_count());
+    std::vector<float> acc(n * channels, 0.f), transmit(n, 1.f);
+    for (size_t pi : order) {
+      const ScenePlane& p = scene.planes[pi];
+      // Colour times alpha of this plane alone, and its alpha, along each layer pixel's ray.
+      std::vector<float> col(n * channels), alpha(n);
+      const auto pixels = detail::all_pixels(ls);
+      {
+        Scene s;
+        ScenePlane q = p;
+        q.alpha = cv::Mat();
+        s.planes.push_back(q);
+        // Colour inside the extent (alpha applied below).
+        detail::render_scene_pixels(s, fov, origin, ls, pixels, channels, col.data());
+        ScenePlane a = p;
+        a.color = p.alpha.empty() ? cv::Mat(p.color.size(), CV_32FC1, cv::Scalar(1)) : p.alpha;
+        a.alpha = cv::Mat();
+        Scene sa;
+        sa.planes.push_back(a);
+        detail::render_scene_pixels(sa, fov, origin, ls, pixels, 1, alpha.data());
+      }
+      const double wj = blend_weights(stack, p.depth_d)[j];
+      for (size_t i = 0; i < n; ++i) {
+        const float a = alpha[i];
+        for (int c = 0; c < channels; ++c) acc[c * n + i] += static_cast<float>(wj) * transmit[i] * a * col[c * n + i];
+        transmit[i] *= 1.f - a;
+      }
+    }
+    for (size_t i = 0; i < n; ++i)
+      for (int c = 0; c < channels; ++c) out.ptr<float>()[i * channels + c] = std::clamp(acc[c * n + i], 0.f, 1.f);
+    layers.push_back(out);
+  }
+  return layers;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Views, weights and the memory estimate.
+
+namespace {
+
+struct ProblemViews {
+  std::vector<View> views;
+  std::vector<std::int32_t> kept_rows;  // empty: all
+  std::vector<float> row_weights;       // per kept row (the same for every view)
+};
+
+ProblemViews build_views(const ProblemSpec& spec, const SolveOptions& o, const std::vector<double>& focal) {
+  ProblemViews pv;
+  if (o.method == Method::kLfs) {
+    const int n = o.lfs_views_per_side;
+    for (int iy = 0; iy < n; ++iy)
+      for (int ix = 0; ix < n; ++ix) {
+        View v;
+        const double sx = n == 1 ? 0.0 : (ix / (n - 1.0) - 0.5) * o.eyebox_m;
+        const double sy = n == 1 ? 0.0 : (0.5 - iy / (n - 1.0)) * o.eyebox_m;
+        v.pupil = optics::Vec3(sx, sy, 0);
+        pv.views.push_back(v);
+      }
+    pv.row_weights.assign(static_cast<size_t>(spec.retina.pixel_count()), 1.f);
+    return pv;
+  }
+  std::vector<optics::Gaze> gazes = spec.gazes;
+  if (o.method == Method::kRo) gazes = {{0, 0}};
+  for (double f : focal)
+    for (const auto& g : gazes) pv.views.push_back(eye_view(spec.eye, g, f, spec.pupil_samples));
+  const std::vector<float> w = retinal_weights(spec.retina, spec.weights, spec.weight_params);
+  if (spec.weights == WeightKind::kStep) {
+    for (size_t i = 0; i < w.size(); ++i)
+      if (w[i] > 0) pv.kept_rows.push_back(static_cast<std::int32_t>(i)), pv.row_weights.push_back(w[i]);
+  } else {
+    pv.row_weights = w;
+  }
+  return pv;
+}
+
+// Rows per view before building anything (the step fovea counted analytically).
+double estimated_rows_per_view(const ProblemSpec& spec, const SolveOptions& o) {
+  const double all = static_cast<double>(spec.retina.pixel_count());
+  if (o.method == Method::kLfs || spec.weights != WeightKind::kStep) return all;
+  const double t = std::tan(optics::deg_to_rad(spec.weight_params.fovea_half_angle_deg));
+  const double ku = spec.retina.tangent_span_x() / spec.retina.width, kv = spec.retina.tangent_span_y() / spec.retina.height;
+  return std::min(all, optics::kPi * t * t / (ku * kv) + 4 * t / std::min(ku, kv) + 4);
+}
+
+double view_count(const ProblemSpec& spec, const SolveOptions& o, size_t focal) {
+  if (o.method == Method::kLfs) return static_cast<double>(o.lfs_views_per_side) * o.lfs_views_per_side;
+  if (o.method == Method::kBlend) return 0;
+  return static_cast<double>(focal) * (o.method == Method::kRo ? 1.0 : static_cast<double>(spec.gazes.size()));
+}
+
+std::string mib(double b) { return std::to_string(static_cast<long long>(b / (1 << 20))) + " MiB"; }
+
+}  // namespace
+
+Result<MemoryEstimate> estimate_memory(const ProblemSpec& spec, const SolveOptions& o, int channels) {
+  FRO_RETURN_IF_ERROR(validate(spec));
+  FRO_RETURN_IF_ERROR(validate(o));
+  const size_t focal = spec.focal_depths_d.empty() ? static_cast<size_t>(spec.auto_focal_count) : spec.focal_depths_d.size();
+  const double views = view_count(spec, o, focal);
+  const double rows = estimated_rows_per_view(spec, o) * views;
+  double cols = 0, samples = 0;
+  for (const auto& l : spec.stack.layers) cols += static_cast<double>(l.sampling.pixel_count());
+  samples = o.method == Method::kLfs ? 1 : static_cast<double>(spec.pupil_samples) * spec.pupil_samples;
+  MemoryEstimate m;
+  m.targets_bytes = static_cast<std::uint64_t>(rows * channels * 4);
+  // Residual, scaled residual, row sums, row weights, kept rows; layers, gradient, column sums,
+  // previous and extrapolated iterates per channel; one retina-sized image per render.
+  m.work_bytes = static_cast<std::uint64_t>(rows * 4 * 4 + estimated_rows_per_view(spec, o) * 8 + cols * 4 * (6 * channels + 8) +
+                                            static_cast<double>(spec.retina.pixel_count()) * 4 * 4);
+  if (o.method != Method::kBlend) {
+    if (o.model == ModelKind::kFast) {
+      m.model_bytes = static_cast<std::uint64_t>(rows * spec.stack.layers.size() * 20 + cols * 4 * 2 * (focal + 2));
+    } else {
+      m.model_bytes = static_cast<std::uint64_t>(views * samples * spec.stack.layers.size() * 80 + cols * 4 * 4);
+    }
+  }
+  const std::uint64_t budget = effective_memory_budget(spec);
+  if (static_cast<double>(m.total()) > static_cast<double>(budget))
+    return ResourceExhausted("problem needs about " + mib(static_cast<double>(m.total())) + " (targets " +
+                             mib(static_cast<double>(m.targets_bytes)) + ", model " + mib(static_cast<double>(m.model_bytes)) +
+                             ", work " + mib(static_cast<double>(m.work_bytes)) + "), over the memory budget of " +
+                             mib(static_cast<double>(budget)) + "; reduce the retina, layers, views or pupil samples");
+  return m;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The solver.
+
+struct Solver::Impl {
+  ProblemSpec spec;
+  SolveOptions options;
+  std::vector<double> focal;
+  ProblemViews views;
+  std::unique_ptr<ForwardModel> model;
+  std::vector<float> row_weights;   // per row of y (views x kept rows)
+  std::vector<float> inv_row_sums;  // 1 / (P 1), 0 where the row sees nothing
+  std::vector<float> inv_col_sums;  // 1 / (P^T w), 0 where no weighted row sees the pixel
+  double weight_total = 0;
+  MemoryEstimate memory;
+  double setup_s = 0;
+};
+
+Solver::Solver() : impl_(new Impl) {}
+Solver::~Solver() = default;
+const ForwardModel* Solver::model() const { return impl_->model.get(); }
+const ProblemSpec& Solver::spec() const { return impl_->spec; }
+const SolveOptions& Solver::options() const { return impl_->options; }
+
+Result<std::unique_ptr<Solver>> Solver::create(const ProblemSpec& spec, const SolveOptions& options) {
+  const double t0 = now_s();
+  FRO_RETURN_IF_ERROR(validate(spec));
+  FRO_RETURN_IF_ERROR(validate(options));
+  // Colour is the worst case for the estimate; the real channel count comes with the scene.
+  FRO_ASSIGN_OR_RETURN(MemoryEstimate mem, estimate_memory(spec, options, 3));
+  std::unique_ptr<Solver> s(new Solver());
+  Impl& im = *s->impl_;
+  im.spec = spec;
+  im.options = options;
+  im.memory = mem;
+  im.focal = resolve_focal_depths(spec, nullptr);
+  if (options.threads > 0) omp_set_num_threads(options.threads);
+  if (options.method != Method::kBlend) {
+    im.views = build_views(spec, options, im.focal);
+    if (options.method != Method::kLfs && spec.weights == WeightKind::kStep && im.views.kept_rows.empty())
+      return InvalidArgument("weights: every retinal row has weight zero (step weights with a fovea of " +
+                             std::to_string(spec.weight_params.fovea_half_angle_deg) +
+                             " deg keep no pixel of this retina); nothing to fit");
+    ModelSetup setup;
+    setup.stack = spec.stack;
+    setup.retina = spec.retina;
+    setup.views = im.views.views;
+    setup.kept_rows = im.views.kept_rows;
+    const std::uint64_t budget = effective_memory_budget(spec);
+    const std::uint64_t left = budget > mem.total() ? budget - mem.total() : 0;
+    setup.precompute_budget_bytes = std::min<std::uint64_t>(left, std::uint64_t{8} << 30);
+    FRO_ASSIGN_OR_RETURN(im.model, make_forward_model(options.model, std::move(setup)));
+    const std::int64_t R = im.model->rows_per_view(), rows = im.model->rows();
+    im.row_weights.resize(static_cast<size_t>(rows));
+    for (int v = 0; v < im.model->num_views(); ++v)
+      std::copy(im.views.row_weights.begin(), im.views.row_weights.end(), im.row_weights.begin() + v * R);
+    im.weight_total = std::accumulate(im.row_weights.begin(), im.row_weights.end(), 0.0);
+    if (!(im.weight_total > 0))
+      return InvalidArgument("weights: every retinal row has weight zero (" + to_string(spec.weights) +
+                             " weights over this retina); nothing to fit");
+    std::vector<float> rs = im.model->row_sums();
+    std::vector<float> cs = im.model->column_sums(im.row_weights.data());
+    im.inv_row_sums.resize(rs.size());
+    im.inv_col_sums.resize(cs.size());
+    for (size_t i = 0; i < rs.size(); ++i) im.inv_row_sums[i] = rs[i] > 1e-12f ? 1.f / rs[i] : 0.f;
+    for (size_t i = 0; i < cs.size(); ++i) im.inv_col_sums[i] = cs[i] > 1e-12f ? 1.f / cs[i] : 0.f;
+  }
+  im.setup_s = now_s() - t0;
+  return s;
+}
+
+namespace {
+
+double weighted_rms(const std::vector<float>& r, const std::vector<float>& w, double wt) {
+  double acc = 0;
+#pragma omp parallel for reduction(+ : acc)
+  for (std::int64_t i = 0; i < static_cast<std::int64_t>(r.size()); ++i) acc += static_cast<double>(w[i]) * r[i] * r[i];
+  return std::sqrt(acc / wt);
+}
+
+}  // namespace
+
+Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>* warm_start) {
+  const double t0 = now_s();
+  Impl& im = *impl_;
+  FRO_RETURN_IF_ERROR(validate(scene));
+  const SolveOptions& o = im.options;
+  const ProblemSpec& spec = im.spec;
+  const int channels = scene.channels();
+  SolveResult result;
+  SolveSummary& sum = result.summary;
+  sum.method = to_string(o.method);
+  sum.model = o.method == Method::kBlend ? "none" : to_string(o.model);
+  sum.solver = o.method == Method::kBlend ? "closed_form" : to_string(o.solver);
+  sum.channels = channels;
+  sum.focal_depths_d = im.focal;
+  sum.memory = im.memory;
+  sum.peak_memory_estimate_bytes = im.memory.total() + (im.model ? im.model->memory_bytes() : 0);
+
+  // The start.
+  StartKind start = warm_start ? StartKind::kWarm : o.start;
+  if (start == StartKind::kAuto) start = StartKind::kBlend;
+  std::vector<cv::Mat> layers;
+  if (o.method == Method::kBlend || start == StartKind::kBlend) {
+    FRO_ASSIGN_OR_RETURN(layers, linear_blend(scene, spec.stack));
+  } else if (start == StartKind::kWarm) {
+    const std::vector<cv::Mat>& warm = warm_start ? *warm_start : o.warm_start;
+    FRO_RETURN_IF_ERROR(detail::check_layers(warm, spec.stack, "warm_start"));
+    for (const auto& w : warm) {
+      cv::Mat m;
+      if (w.channels() == channels) m = w.clone();
+      else if (w.channels() == 1) cv::merge(std::vector<cv::Mat>{w, w, w}, m);
+      else cv::cvtColor(w, m, cv::COLOR_BGR2GRAY);
+      layers.push_back(cv::max(cv::min(m, 1.0), 0.0));
+    }
+  } else {
+    const double v = start == StartKind::kHalf ? 0.5 : 0.0;
+    for (const auto& l : spec.stack.layers)
+      layers.emplace_back(l.sampling.height, l.sampling.width, CV_MAKETYPE(CV_32F, channels), cv::Scalar::all(v));
+  }
+  sum.start = to_string(start);
+  if (o.method == Method::kBlend) {
+    sum.termination = Termination::kClosedForm;
+    sum.time_s = now_s() - t0;
+    sum.setup_s = sum.time_s;
+    result.layers = std::move(layers);
+    return result;
+  }
+
+  const ForwardModel& P = *im.model;
+  const std::int64_t rows = P.rows(), cols = P.cols(), R = P.rows_per_view();
+  sum.rows = rows;
+  sum.cols = cols;
+  sum.views = P.num_views();
+  // Targets for every view's kept rows.
+  std::vector<float> targets(static_cast<size_t>(rows) * channels);
+  {
+    const auto fov = detail::rig_fov(spec.stack);
+    std::vector<float> planar(static_cast<size_t>(R) * channels);
+    for (int v = 0; v < P.num_views(); ++v) {
+      detail::render_scene_pixels(scene, fov, P.setup().views[v], spec.retina, P.kept_rows(v), channels, planar.data());
+      for (int c = 0; c < channels; ++c)
+        std::copy(planar.begin() + c * R, planar.begin() + (c + 1) * R, targets.begin() + c * rows + v * R);
+    }
+  }
+  sum.setup_s = im.setup_s + (now_s() - t0);
+  const double t_iter = now_s();
+
+  std::vector<float> x(static_cast<size_t>(cols)), px(static_cast<size_t>(rows)), res(static_cast<size_t>(rows)),
+      grad(static_cast<size_t>(cols)), prev, extr;
+  const float lambda = static_cast<float>(o.relaxation);
+  const auto& wr = im.row_weights;
+  const auto& irs = im.inv_row_sums;
+  const auto& ics = im.inv_col_sums;
+  int iterations_run = 0;
+  Termination termination = Termination::kIterationLimit;
+  for (int c = 0; c < channels; ++c) {
+    detail::pack_channel(layers, c, spec.stack, x.data());
+    const float* b = targets.data() + static_cast<size_t>(c) * rows;
+    // residual(z): res = b - P z, returns the weighted RMS.
+    auto residual = [&](const std::vector<float>& z) {
+      P.apply(z.data(), px.data());
+#pragma omp parallel for
+      for (std::int64_t i = 0; i < rows; ++i) res[i] = b[i] - px[i];
+      return weighted_rms(res, wr, im.weight_total);
+    };
+    // grad = D P^T W M res: SART's correction direction.
+    auto correction = [&]() {
+#pragma omp parallel for
+      for (std::int64_t i = 0; i < rows; ++i) res[i] *= wr[i] * irs[i];
+      P.adjoint(res.data(), grad.data());
+#pragma omp parallel for
+      for (std::int64_t i = 0; i < cols; ++i) grad[i] *= ics[i];
+    };
+    std::vector<double> history;
+    double rms = residual(x);
+    history.push_back(rms);
+    int it = 0;
+    Termination term = Termination::kIterationLimit;
+    if (o.solver == SolverKind::kSart) {
+      for (; it < o.iterations; ++it) {
+        if (o.cancel && o.cancel()) {
+          term = Termination::kCancelled;
+          break;
+        }
+        correction();
+#pragma omp parallel for
+        for (std::int64_t i = 0; i < cols; ++i) x[i] = std::clamp(x[i] + lambda * grad[i], 0.f, 1.f);
+        const double next = residual(x);
+        history.push_back(next);
+        const bool flat = o.tolerance > 0 && rms > 0 && (rms - next) / rms < o.tolerance && next <= rms;
+        rms = next;
+        if (flat || rms == 0) {
+          ++it;
+          term = Termination::kConverged;
+          break;
+        }
+      }
+    } else {
+      // FISTA on SART's weighted objective with SART's diagonal preconditioner (step lambda <= 1 is
+      // within the Lipschitz bound), with gradient-based adaptive restart.
+      prev = x;
+      extr = x;
+      double t = 1;
+      for (; it < o.iterations; ++it) {
+        if (o.cancel && o.cancel()) {
+          term = Termination::kCancelled;
+          break;
+        }
+        if (it > 0) residual(extr);  // the extrapolated point's residual (x's is known at it = 0)
+        correction();
+        double restart_dot = 0;
+#pragma omp parallel for reduction(+ : restart_dot)
+        for (std::int64_t i = 0; i < cols; ++i) {
+          const float xn = std::clamp(extr[i] + lambda * grad[i], 0.f, 1.f);
+          x[i] = xn;
+          if (ics[i] > 0) restart_dot += static_cast<double>(extr[i] - xn) * (xn - prev[i]) / ics[i];
+        }
+        double tn = (1 + std::sqrt(1 + 4 * t * t)) / 2;
+        if (restart_dot > 0) tn = 1, t = 1;
+        const float beta = static_cast<float>((t - 1) / tn);
+#pragma omp parallel for
+        for (std::int64_t i = 0; i < cols; ++i) {
+          extr[i] = std::clamp(x[i] + beta * (x[i] - prev[i]), 0.f, 1.f);
+          prev[i] = x[i];
+        }
+        t = tn;
+        const double next = residual(x);
+        history.push_back(next);
+        const bool flat = o.tolerance > 0 && rms > 0 && std::abs(rms - next) / rms < o.tolerance;
+        rms = next;
+        if (flat || rms == 0) {
+          ++it;
+          term = Termination::kConverged;
+          break;
+        }
+      }
+    }
+    detail::unpack_channel(x.data(), c, spec.stack, layers);
+    if (c == 0) {
+      sum.residual_history = history;
+      iterations_run = it;
+      termination = term;
+    }
+    if (term == Termination::kCancelled) {
+      termination = term;
+      break;
+    }
+  }
+  sum.iterations = iterations_run;
+  sum.termination = termination;
+  sum.solve_s = now_s() - t_iter;
+  sum.time_s = im.setup_s + (now_s() - t0);
+  result.layers = std::move(layers);
+  return result;
+}
+
+Result<SolveResult> solve(const Scene& scene, const ProblemSpec& spec, const SolveOptions& options) {
+  FRO_RETURN_IF_ERROR(validate(scene));
+  FRO_RETURN_IF_ERROR(validate(spec));
+  FRO_RETURN_IF_ERROR(validate(options));
+  ProblemSpec resolved = spec;
+  resolved.focal_depths_d = resolve_focal_depths(spec, &scene);
+  FRO_RETURN_IF_ERROR(estimate_memory(resolved, options, scene.channels()).status());
+  FRO_ASSIGN_OR_RETURN(auto solver, Solver::create(resolved, options));
+  return solver->solve(scene);
+}
+
+}  // namespace fro::solver

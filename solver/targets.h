@@ -1,0 +1,35 @@
+// Internal: target rendering over a list of retinal pixels, and layer packing, shared by render.cpp,
+// solve.cpp and metrics.cpp.
+#pragma once
+
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/status.h"
+#include "optics/layer_stack.h"
+#include "solver/forward_model.h"
+#include "solver/scene.h"
+
+namespace fro::solver::detail {
+
+// Renders `scene` for `view` at the given retinal pixels: out[c * pixels.size() + i] for channel c
+// in [0, channels). channels 1 takes the mean of the colour channels (only used for grey scenes).
+void render_scene_pixels(const Scene& scene, std::pair<double, double> default_fov, const View& view,
+                         const optics::ImageSampling& retina, const std::vector<std::int32_t>& pixels, int channels,
+                         float* out);
+
+// One channel of each layer image, packed one layer after another (the model's x).
+Status check_layers(const std::vector<cv::Mat>& layers, const optics::LayerStack& stack, const char* what);
+void pack_channel(const std::vector<cv::Mat>& layers, int channel, const optics::LayerStack& stack, float* x);
+// Writes channel `channel` of x into layer images (allocated by the caller with the right type).
+void unpack_channel(const float* x, int channel, const optics::LayerStack& stack, std::vector<cv::Mat>& layers);
+
+// The rig's field of view (the first layer's), which planes without fov_deg span.
+inline std::pair<double, double> rig_fov(const optics::LayerStack& stack) {
+  return {stack.layers.front().sampling.fov_x_deg, stack.layers.front().sampling.fov_y_deg};
+}
+
+}  // namespace fro::solver::detail
