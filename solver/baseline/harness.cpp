@@ -1,0 +1,308 @@
+#include "solver/baseline/harness.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include "core/process_stats.h"
+#include "solver/contrast.h"
+#include "solver/forward_model.h"
+#include "solver/metrics.h"
+#include "solver/targets.h"
+
+namespace fro::solver::baseline {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+WeightModel weight_model_of(WeightKind k) {
+  switch (k) {
+    case WeightKind::kUniform: return WeightModel::kUniform;
+    case WeightKind::kStep: return WeightModel::kStep;
+    case WeightKind::kAcuity: return WeightModel::kAcuity;
+  }
+  return WeightModel::kStep;
+}
+
+// The baseline's targets: every row's retinal pixel, rendered by the solver's target renderer (the
+// same rays and scene compositing as ours), planar by channel: out[c * rows + r].
+std::vector<float> render_baseline_targets(const Scene& scene, const ProblemSpec& spec, const BaselineSpec& bspec,
+                                           const AssembledProjection<float>& p, int channels) {
+  const std::int64_t rows = static_cast<std::int64_t>(p.rows.size());
+  std::vector<float> out(static_cast<size_t>(rows) * channels);
+  const auto fov = detail::rig_fov(spec.stack);
+  std::int64_t r0 = 0;
+  while (r0 < rows) {
+    const int view = p.rows[static_cast<size_t>(r0)].view;
+    std::int64_t r1 = r0;
+    std::vector<std::int32_t> pixels;
+    while (r1 < rows && p.rows[static_cast<size_t>(r1)].view == view) pixels.push_back(p.rows[static_cast<size_t>(r1++)].pixel);
+    const View v = eye_view(bspec.viewer, view_gaze(bspec, view), view_focus_d(bspec, view), bspec.pupil_samples_per_side);
+    std::vector<float> planar(pixels.size() * static_cast<size_t>(channels));
+    detail::render_scene_pixels(scene, fov, v, bspec.retina, pixels, channels, planar.data());
+    for (int c = 0; c < channels; ++c)
+      std::copy(planar.begin() + static_cast<std::ptrdiff_t>(c * pixels.size()),
+                planar.begin() + static_cast<std::ptrdiff_t>((c + 1) * pixels.size()), out.begin() + c * rows + r0);
+    r0 = r1;
+  }
+  return out;
+}
+
+// The start both sides share: linear blending unless the options ask for a flat start.
+Result<std::vector<cv::Mat>> start_layers(const Scene& scene, const ProblemSpec& spec, const SolveOptions& o) {
+  if (o.start == StartKind::kZero || o.start == StartKind::kHalf) {
+    std::vector<cv::Mat> out;
+    for (const auto& l : spec.stack.layers)
+      out.emplace_back(l.sampling.height, l.sampling.width, CV_MAKETYPE(CV_32F, scene.channels()),
+                       cv::Scalar::all(o.start == StartKind::kHalf ? 0.5 : 0.0));
+    return out;
+  }
+  if (o.start == StartKind::kWarm) return o.warm_start;
+  return linear_blend(scene, spec.stack);
+}
+
+// Plain SART per channel from `start`; returns the layers. `iterations_s` accumulates SART time.
+Result<std::vector<cv::Mat>> baseline_solve(const AssembledProjection<float>& p, const BaselineSpec& bspec,
+                                            const std::vector<float>& targets, int channels, const std::vector<cv::Mat>& start,
+                                            const SolveOptions& o, double* iterations_s, std::vector<double>* history) {
+  const std::int64_t rows = static_cast<std::int64_t>(p.rows.size());
+  std::vector<std::vector<cv::Mat>> per_channel;  // [channel][layer]
+  for (int c = 0; c < channels; ++c) {
+    const int src_channel = start.front().channels() == 3 ? c : 0;
+    FRO_ASSIGN_OR_RETURN(Eigen::VectorXf l, pack_layers<float>(bspec, start, src_channel));
+    const Eigen::Map<const Eigen::VectorXf> b(targets.data() + static_cast<std::ptrdiff_t>(c * rows), rows);
+    SartOptions so;
+    so.iterations = o.iterations;
+    so.relaxation = o.relaxation;
+    so.record_residuals = c == 0 && history != nullptr;
+    FRO_ASSIGN_OR_RETURN(SartSummary<float> s, sart_solve<float>(p, b, so, &l));
+    *iterations_s += s.seconds;
+    if (so.record_residuals) *history = s.residual_rms;
+    per_channel.push_back(unpack_layers(bspec, l));
+  }
+  std::vector<cv::Mat> layers;
+  for (size_t j = 0; j < bspec.stack.layers.size(); ++j) {
+    if (channels == 1) {
+      layers.push_back(per_channel[0][j]);
+      continue;
+    }
+    cv::Mat merged;
+    cv::merge(std::vector<cv::Mat>{per_channel[0][j], per_channel[1][j], per_channel[2][j]}, merged);
+    layers.push_back(merged);
+  }
+  return layers;
+}
+
+// Assembles the baseline for `spec`, shrinking the retina by halves while the matrix would not fit
+// its memory cap (and saying so in `note`).
+Result<AssembledProjection<float>> assemble_fitting(BaselineSpec* bspec, std::string* note) {
+  for (int attempt = 0; attempt < 6; ++attempt) {
+    FRO_ASSIGN_OR_RETURN(SizeEstimate e, estimate_size(*bspec));
+    if (static_cast<double>(e.matrix_bytes) <= static_cast<double>(bspec->max_matrix_bytes)) return assemble_projection<float>(*bspec);
+    const optics::ImageSampling before = bspec->retina;
+    bspec->retina.width = std::max(1, before.width / 2);
+    bspec->retina.height = std::max(1, before.height / 2);
+    *note += "the full matrix (" + std::to_string(e.entries) + " entries, " + std::to_string(e.matrix_bytes >> 20) +
+             " MiB) exceeds the baseline's cap of " + std::to_string(bspec->max_matrix_bytes >> 20) + " MiB: retina " +
+             std::to_string(before.width) + "x" + std::to_string(before.height) + " -> " + std::to_string(bspec->retina.width) +
+             "x" + std::to_string(bspec->retina.height) + "; ";
+  }
+  return ResourceExhausted("baseline: the matrix does not fit even at a 32x smaller retina");
+}
+
+}  // namespace
+
+PeakRssProbe::PeakRssProbe() : reset_ok_(reset_peak_rss().ok()) {}
+std::uint64_t PeakRssProbe::peak_bytes() const {
+  if (!reset_ok_) return 0;
+  auto p = peak_rss_bytes();
+  return p.ok() ? *p : 0;
+}
+
+BaselineSpec baseline_spec_for(const ProblemSpec& spec, const std::vector<double>& focal_depths_d) {
+  BaselineSpec b;
+  b.stack = spec.stack;
+  b.viewer = spec.eye;
+  b.retina = spec.retina;
+  b.focal_depths_d = focal_depths_d;
+  b.gazes = spec.gazes;
+  b.pupil_samples_per_side = spec.pupil_samples;
+  b.interpolation = LayerInterpolation::kBilinear;
+  b.weights = weight_model_of(spec.weights);
+  b.fovea_radius_deg = spec.weight_params.fovea_half_angle_deg;
+  b.acuity_omega0_deg = spec.weight_params.mar0_deg;
+  b.acuity_slope = spec.weight_params.mar_slope;
+  b.max_matrix_bytes = static_cast<std::int64_t>(std::min<std::uint64_t>(effective_memory_budget(spec) / 2, std::uint64_t{6} << 30));
+  return b;
+}
+
+Result<Quality> measure_quality(const std::vector<cv::Mat>& layers, const Scene& scene, const ProblemSpec& spec,
+                                const QualityOptions& options) {
+  const auto t0 = Clock::now();
+  ProblemSpec eval = spec;
+  if (options.retina) eval.retina = *options.retina;
+  FRO_ASSIGN_OR_RETURN(MetricsReport m, evaluate_layers(layers, scene, eval, options.pupil_samples));
+  Quality q;
+  q.worst_gaze_fpsnr_db = m.worst_gaze_fpsnr_db;
+  q.mean_fpsnr_db = m.mean_fpsnr_db;
+  q.worst_gaze_fpsnr_central_db = m.worst_gaze_fpsnr_central_db;
+  if (!options.contrast_gazes.empty()) {
+    ContrastOptions co;
+    co.pupil_samples = options.pupil_samples;
+    co.band_min_cpd = options.contrast_band_min_cpd;
+    co.band_max_cpd = options.contrast_band_max_cpd;
+    q.worst_contrast_peak_error_d = 0;
+    for (const optics::Gaze& g : options.contrast_gazes) {
+      FRO_ASSIGN_OR_RETURN(ContrastCurve cc, contrast_curve(layers, scene, eval, g, co));
+      q.worst_contrast_peak_error_d = std::max(q.worst_contrast_peak_error_d, std::abs(cc.peak_d - cc.target_depth_d));
+    }
+  }
+  q.seconds = seconds_since(t0);
+  return q;
+}
+
+Result<OfflineReport> run_offline(const OfflineCase& c) {
+  OfflineReport rep;
+  ProblemSpec spec = c.spec;
+  spec.focal_depths_d = resolve_focal_depths(c.spec, &c.scene);
+  rep.focal_depths_d = spec.focal_depths_d;
+  const int channels = c.scene.channels();
+
+  {  // Ours.
+    PeakRssProbe rss;
+    const auto t0 = Clock::now();
+    FRO_ASSIGN_OR_RETURN(auto solver, Solver::create(spec, c.options));
+    rep.ours.model_s = seconds_since(t0);
+    FRO_ASSIGN_OR_RETURN(SolveResult r, solver->solve(c.scene));
+    rep.ours.iterations_s = r.summary.solve_s;
+    rep.ours.targets_s = std::max(0.0, r.summary.setup_s - rep.ours.model_s);
+    rep.ours.rows = r.summary.rows;
+    rep.ours.cols = r.summary.cols;
+    rep.ours.residual_history = r.summary.residual_history;
+    if (solver->model()) {
+      rep.ours.model_name = solver->model()->name();
+      rep.ours.model_bytes = solver->model()->memory_bytes();
+    }
+    rep.ours.layers = std::move(r.layers);
+    solver.reset();
+    rep.ours.peak_rss_bytes = rss.peak_bytes();
+  }
+
+  if (c.run_baseline) {
+    PeakRssProbe rss;
+    BaselineSpec bspec = baseline_spec_for(spec, spec.focal_depths_d);
+    auto t0 = Clock::now();
+    FRO_ASSIGN_OR_RETURN(AssembledProjection<float> p, assemble_fitting(&bspec, &rep.baseline_note));
+    rep.baseline.model_s = seconds_since(t0);
+    rep.baseline_retina = bspec.retina;
+    rep.baseline.model_name = "assembled Eigen::SparseMatrix<float, RowMajor> + plain SART (1 thread)";
+    rep.baseline.rows = p.matrix.rows();
+    rep.baseline.cols = p.matrix.cols();
+    rep.baseline.entries = p.matrix.nonZeros();
+    rep.baseline.model_bytes = static_cast<std::uint64_t>(p.summary.matrix_bytes);
+    t0 = Clock::now();
+    const std::vector<float> targets = render_baseline_targets(c.scene, spec, bspec, p, channels);
+    rep.baseline.targets_s = seconds_since(t0);
+    FRO_ASSIGN_OR_RETURN(std::vector<cv::Mat> start, start_layers(c.scene, spec, c.options));
+    double* iterations_s = &rep.baseline.iterations_s;
+    std::vector<double>* history = &rep.baseline.residual_history;
+    FRO_ASSIGN_OR_RETURN(rep.baseline.layers, baseline_solve(p, bspec, targets, channels, start, c.options, iterations_s, history));
+    rep.baseline_ran = true;
+    rep.baseline.peak_rss_bytes = rss.peak_bytes();
+  }
+
+  if (c.measure) {
+    FRO_ASSIGN_OR_RETURN(rep.ours.quality, measure_quality(rep.ours.layers, c.scene, spec, c.quality));
+    if (rep.baseline_ran) {
+      FRO_ASSIGN_OR_RETURN(rep.baseline.quality, measure_quality(rep.baseline.layers, c.scene, spec, c.quality));
+    }
+  }
+  return rep;
+}
+
+Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
+  if (c.frames.size() < 2) return InvalidArgument("realtime: needs at least 2 frames (frame 0 only seeds the warm start)");
+  RealtimeReport rep;
+  ProblemSpec spec = c.spec;
+  spec.focal_depths_d = resolve_focal_depths(c.spec, &c.frames.front());
+  const int channels = c.frames.front().channels();
+
+  {  // Ours: the model is built once; each frame renders its targets and warm-starts.
+    PeakRssProbe rss;
+    auto t0 = Clock::now();
+    FRO_ASSIGN_OR_RETURN(auto solver, Solver::create(spec, c.options));
+    rep.ours.model_s = seconds_since(t0);
+    if (solver->model()) {
+      rep.ours.model_name = solver->model()->name();
+      rep.ours.model_bytes = solver->model()->memory_bytes();
+    }
+    FRO_ASSIGN_OR_RETURN(SolveResult prev, solver->solve(c.frames.front()));
+    double frame_total = 0, iter_total = 0;
+    for (size_t f = 1; f < c.frames.size(); ++f) {
+      t0 = Clock::now();
+      FRO_ASSIGN_OR_RETURN(SolveResult r, solver->solve(c.frames[f], &prev.layers));
+      frame_total += seconds_since(t0);
+      iter_total += r.summary.solve_s;
+      rep.ours.rows = r.summary.rows;
+      rep.ours.cols = r.summary.cols;
+      prev = std::move(r);
+    }
+    rep.frames_timed = static_cast<int>(c.frames.size()) - 1;
+    rep.ours.iterations_s = iter_total / rep.frames_timed;
+    rep.ours.targets_s = (frame_total - iter_total) / rep.frames_timed;
+    rep.solves_per_s = rep.frames_timed / frame_total;
+    rep.iteration_solves_per_s = iter_total > 0 ? rep.frames_timed / iter_total : 0;
+    rep.ours.layers = std::move(prev.layers);
+    solver.reset();
+    rep.ours.peak_rss_bytes = rss.peak_bytes();
+  }
+
+  const int baseline_frames = std::min<int>(c.baseline_frames, static_cast<int>(c.frames.size()) - 1);
+  if (c.run_baseline && baseline_frames > 0) {
+    PeakRssProbe rss;
+    BaselineSpec bspec = baseline_spec_for(spec, spec.focal_depths_d);
+    auto t0 = Clock::now();
+    std::string note;
+    FRO_ASSIGN_OR_RETURN(AssembledProjection<float> p, assemble_fitting(&bspec, &note));
+    rep.baseline.model_s = seconds_since(t0);
+    rep.baseline.model_name = "assembled Eigen::SparseMatrix<float, RowMajor> + plain SART (1 thread)";
+    rep.baseline.rows = p.matrix.rows();
+    rep.baseline.cols = p.matrix.cols();
+    rep.baseline.entries = p.matrix.nonZeros();
+    rep.baseline.model_bytes = static_cast<std::uint64_t>(p.summary.matrix_bytes);
+    double unused = 0;
+    std::vector<float> targets = render_baseline_targets(c.frames.front(), spec, bspec, p, channels);
+    FRO_ASSIGN_OR_RETURN(std::vector<cv::Mat> start, start_layers(c.frames.front(), spec, c.options));
+    FRO_ASSIGN_OR_RETURN(std::vector<cv::Mat> prev, baseline_solve(p, bspec, targets, channels, start, c.options, &unused, nullptr));
+    double frame_total = 0, iter_total = 0;
+    for (int f = 1; f <= baseline_frames; ++f) {
+      t0 = Clock::now();
+      targets = render_baseline_targets(c.frames[static_cast<size_t>(f)], spec, bspec, p, channels);
+      double iter = 0;
+      FRO_ASSIGN_OR_RETURN(prev, baseline_solve(p, bspec, targets, channels, prev, c.options, &iter, nullptr));
+      frame_total += seconds_since(t0);
+      iter_total += iter;
+    }
+    rep.baseline_frames_timed = baseline_frames;
+    rep.baseline.iterations_s = iter_total / baseline_frames;
+    rep.baseline.targets_s = (frame_total - iter_total) / baseline_frames;
+    rep.baseline_solves_per_s = baseline_frames / frame_total;
+    rep.baseline_iteration_solves_per_s = iter_total > 0 ? baseline_frames / iter_total : 0;
+    rep.baseline.layers = std::move(prev);
+    rep.baseline_ran = true;
+    rep.baseline.peak_rss_bytes = rss.peak_bytes();
+  }
+
+  if (c.measure) {
+    FRO_ASSIGN_OR_RETURN(rep.ours.quality, measure_quality(rep.ours.layers, c.frames.back(), spec, c.quality));
+    const Scene& baseline_last = c.frames[static_cast<size_t>(baseline_frames)];
+    if (rep.baseline_ran) {
+      FRO_ASSIGN_OR_RETURN(rep.baseline.quality, measure_quality(rep.baseline.layers, baseline_last, spec, c.quality));
+    }
+  }
+  return rep;
+}
+
+}  // namespace fro::solver::baseline

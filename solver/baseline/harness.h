@@ -1,0 +1,114 @@
+// The benchmark harness behind `fro bench`, bench/solver_bench.cpp and the trade table
+// (docs/PERFORMANCE.md): runs the solver and the assembled-matrix baseline on one problem side by
+// side in one process, and measures time, peak resident memory and quality (worst-gaze F_PSNR with
+// the exact model, and the contrast peak's error in diopters).
+//
+// What is timed, for both sides alike:
+//   model_s      building the forward model (ours: Solver::create; baseline: estimate + assembly)
+//   iterations_s the iterations only
+//   time_s       model_s + iterations_s (the paper's 99 s are this: 100 SART iterations on an
+//                assembled matrix, targets rendered beforehand)
+// Target rendering is reported on its own (targets_s) and left out of time_s; in the realtime case
+// it is part of every frame and counted there (solves_per_s), on both sides.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/status.h"
+#include "solver/baseline/assembled_projection.h"
+#include "solver/baseline/sart.h"
+#include "solver/problem.h"
+#include "solver/scene.h"
+#include "solver/solve.h"
+
+namespace fro::solver::baseline {
+
+// The baseline's problem for a solver problem: same layers, eye, retina, views, samples, weights.
+BaselineSpec baseline_spec_for(const ProblemSpec& spec, const std::vector<double>& focal_depths_d);
+
+// How quality is measured: the exact model (rays, bilinear taps) at `pupil_samples` per side, over
+// spec's gazes and focal depths; the contrast peak at `contrast_gazes` (empty: skipped).
+struct QualityOptions {
+  int pupil_samples = 11;
+  // Evaluate on a coarser retina than the solve when set (the trade table's many rows); the
+  // figures then say so. Unset: the solve's retina.
+  std::optional<optics::ImageSampling> retina;
+  std::vector<optics::Gaze> contrast_gazes;  // contrast curves need a scene whose nearest plane is the target
+  double contrast_band_min_cpd = 2.0, contrast_band_max_cpd = 4.0;
+};
+
+struct Quality {
+  double worst_gaze_fpsnr_db = 0, mean_fpsnr_db = 0;
+  double worst_gaze_fpsnr_central_db = 0;
+  double worst_contrast_peak_error_d = -1;  // -1: not measured
+  double seconds = 0;
+};
+Result<Quality> measure_quality(const std::vector<cv::Mat>& layers, const Scene& scene, const ProblemSpec& spec,
+                                const QualityOptions& options);
+
+struct SideReport {
+  double model_s = 0, iterations_s = 0, targets_s = 0;
+  double time_s() const { return model_s + iterations_s; }
+  std::uint64_t peak_rss_bytes = 0;  // peak resident memory of this side's phase (0: unknown)
+  std::string model_name;
+  std::int64_t rows = 0, cols = 0, entries = 0;  // entries: baseline matrix non-zeros
+  std::uint64_t model_bytes = 0;
+  std::vector<double> residual_history;
+  Quality quality;
+  std::vector<cv::Mat> layers;
+};
+
+struct OfflineCase {
+  ProblemSpec spec;
+  SolveOptions options;
+  Scene scene;
+  bool run_baseline = true;
+  bool measure = true;  // quality of both sides
+  QualityOptions quality;
+};
+struct OfflineReport {
+  SideReport ours, baseline;
+  bool baseline_ran = false;
+  // When the full baseline matrix would not fit, it runs on a smaller retina (and says so).
+  optics::ImageSampling baseline_retina;
+  std::string baseline_note;
+  std::vector<double> focal_depths_d;
+};
+Result<OfflineReport> run_offline(const OfflineCase& c);
+
+// A moving scene: frame 0 starts from linear blending (not timed), every later frame warm-starts
+// from the previous frame's layers.
+struct RealtimeCase {
+  ProblemSpec spec;
+  SolveOptions options;
+  std::vector<Scene> frames;
+  bool run_baseline = true;
+  int baseline_frames = 3;  // the baseline is slow: time this many warm frames
+  bool measure = true;       // quality of the last frame
+  QualityOptions quality;
+};
+struct RealtimeReport {
+  SideReport ours, baseline;  // targets_s and iterations_s are per frame (means)
+  double solves_per_s = 0, baseline_solves_per_s = 0;                          // targets + iterations
+  double iteration_solves_per_s = 0, baseline_iteration_solves_per_s = 0;      // iterations only
+  int frames_timed = 0, baseline_frames_timed = 0;
+  bool baseline_ran = false;
+};
+Result<RealtimeReport> run_realtime(const RealtimeCase& c);
+
+// Peak RSS around a phase: resets the kernel's high-water mark (where it can) and reads it after.
+class PeakRssProbe {
+ public:
+  PeakRssProbe();
+  std::uint64_t peak_bytes() const;  // 0 when unknown
+
+ private:
+  bool reset_ok_ = false;
+};
+
+}  // namespace fro::solver::baseline

@@ -1,0 +1,234 @@
+// fro bench: the issue-4 benchmark cases, ours and the assembled-matrix baseline side by side in one
+// run, each time with its quality (worst-gaze F_PSNR, exact model) and peak resident memory.
+//
+//   offline        2 layers 700x350 at 1.0/0.4 D; retina 1200x600 over 38x19 deg; 5 focal depths x
+//                  7 gazes (-15..15 deg); step weights; 100 SART iterations; the fast model
+//   offline_exact  the same with the exact model (the baseline's figures are shared, run once)
+//   realtime       retina 700x350; 5 iterations; 35 views; warm start from the previous frame of a
+//                  moving scene; the fast model
+#include <cstdio>
+#include <sstream>
+
+#include "core/atomic_file.h"
+#include "solver/baseline/bench_scenes.h"
+#include "solver/baseline/harness.h"
+#include "tools/cli/command.h"
+
+namespace fro {
+namespace {
+
+using solver::baseline::OfflineReport;
+using solver::baseline::RealtimeReport;
+using solver::baseline::SideReport;
+
+double mb(std::uint64_t bytes) { return static_cast<double>(bytes) / (1024.0 * 1024.0); }
+
+nlohmann::json side_json(const SideReport& s, bool measured) {
+  nlohmann::json j = {{"model", s.model_name},     {"model_s", s.model_s},       {"iterations_s", s.iterations_s},
+                      {"targets_s", s.targets_s},  {"time_s", s.time_s()},       {"rows", s.rows},
+                      {"cols", s.cols},            {"model_mb", mb(s.model_bytes)}, {"peak_rss_mb", mb(s.peak_rss_bytes)}};
+  if (s.entries > 0) j["entries"] = s.entries;
+  if (!s.residual_history.empty()) {
+    j["residual_first"] = s.residual_history.front();
+    j["residual_last"] = s.residual_history.back();
+  }
+  if (measured) {
+    j["worst_gaze_fpsnr_db"] = s.quality.worst_gaze_fpsnr_db;
+    j["mean_fpsnr_db"] = s.quality.mean_fpsnr_db;
+    j["worst_gaze_fpsnr_central_db"] = s.quality.worst_gaze_fpsnr_central_db;
+  }
+  return j;
+}
+
+class BenchCommand final : public cli::Command {
+ public:
+  std::string name() const override { return "bench"; }
+  std::string summary() const override {
+    return "Benchmark cases (offline, offline_exact, realtime): ours against the assembled-matrix baseline, with quality";
+  }
+  void declare(cli::Options& o) override {
+    o.option("--case", &case_, "offline | offline_exact | realtime | all");
+    o.option("--scene", &scene_, "offline scene: rgbd (full-field RGB-D, 0.4-1.0 D) | plane (0.7 D) | object (10 % on black)");
+    o.option("--frames", &frames_, "realtime: frames of the moving scene (the first only seeds the warm start)");
+    o.option("--baseline-frames", &baseline_frames_, "realtime: warm frames timed for the (slow) baseline");
+    o.option("--threads", &threads_, "OpenMP threads for ours (0: the runtime's default); the baseline is single-threaded");
+    o.option("--eval-pupil-samples", &eval_samples_, "pupil samples per side for the exact-model quality figures");
+    o.flag("--no-baseline", &no_baseline_, "skip the assembled-matrix baseline");
+    o.flag("--no-quality", &no_quality_, "skip the quality figures (exact-model evaluation is slow)");
+    o.option("--out", &out_, "also write the JSON to this file (atomically)");
+  }
+  int run(const cli::Context& ctx) override {
+    Result<nlohmann::json> out = compute();
+    if (!out.ok()) return cli::fail(ctx, name(), out.status());
+    if (!out_.empty()) {
+      Status st = write_file_atomic(out_, out->dump(2) + "\n");
+      if (!st.ok()) return cli::fail(ctx, name(), st);
+    }
+    return cli::emit(ctx, *out, human(*out));
+  }
+
+ private:
+  static solver::ProblemSpec offline_spec() {
+    solver::ProblemSpec s;  // defaults are the paper's system 2: 700x350 layers at 1.0/0.4 D, 1200x600 retina
+    s.stack = optics::LayerStack::paper_system2();
+    s.retina = {1200, 600, 38.0, 19.0};
+    s.gazes = solver::ProblemSpec::horizontal_gazes(-15, 15, 5);
+    s.focal_depths_d = {0.4, 0.55, 0.7, 0.85, 1.0};
+    s.pupil_samples = 11;
+    s.weights = solver::WeightKind::kStep;
+    return s;
+  }
+  solver::SolveOptions options(solver::ModelKind model, int iterations) const {
+    solver::SolveOptions o;
+    o.method = solver::Method::kFro;
+    o.model = model;
+    o.solver = solver::SolverKind::kSart;
+    o.iterations = iterations;
+    o.threads = threads_;
+    return o;
+  }
+
+  Result<solver::Scene> offline_scene() const {
+    solver::baseline::SceneGeometry g;
+    if (scene_ == "rgbd") return solver::baseline::full_field_rgbd(g, 0.4, 1.0);
+    if (scene_ == "plane") return solver::baseline::single_plane(g, 0.7);
+    if (scene_ == "object") return solver::baseline::object_on_black(g, 0.7, 0.10);
+    return InvalidArgument("--scene: expected rgbd|plane|object, got '" + scene_ + "'");
+  }
+
+  solver::baseline::QualityOptions quality() const {
+    solver::baseline::QualityOptions q;
+    q.pupil_samples = eval_samples_;
+    return q;
+  }
+
+  nlohmann::json offline_json(const std::string& case_name, const OfflineReport& r, double goal_s, double goal_mb) const {
+    const bool q = !no_quality_;
+    nlohmann::json j = {{"name", case_name},
+                        {"time_s", r.ours.time_s()},
+                        {"peak_rss_mb", mb(r.ours.peak_rss_bytes)},
+                        {"goal_time_s", goal_s},
+                        {"goal_peak_rss_mb", goal_mb},
+                        {"focal_depths_d", r.focal_depths_d},
+                        {"ours", side_json(r.ours, q)}};
+    j["goal_met"] = r.ours.time_s() < goal_s && (r.ours.peak_rss_bytes == 0 || mb(r.ours.peak_rss_bytes) < goal_mb);
+    if (q) j["worst_gaze_fpsnr_db"] = r.ours.quality.worst_gaze_fpsnr_db;
+    if (r.baseline_ran) {
+      j["baseline_time_s"] = r.baseline.time_s();
+      j["speedup"] = r.baseline.time_s() / r.ours.time_s();
+      j["baseline_peak_rss_mb"] = mb(r.baseline.peak_rss_bytes);
+      if (q) j["baseline_worst_gaze_fpsnr_db"] = r.baseline.quality.worst_gaze_fpsnr_db;
+      j["baseline"] = side_json(r.baseline, q);
+      j["baseline"]["retina"] = {r.baseline_retina.width, r.baseline_retina.height};
+      j["baseline"]["size"] = r.baseline_note.empty() ? "full" : "reduced: " + r.baseline_note;
+    }
+    return j;
+  }
+
+  Result<nlohmann::json> compute() {
+    if (case_ != "offline" && case_ != "offline_exact" && case_ != "realtime" && case_ != "all")
+      return InvalidArgument("--case: expected offline|offline_exact|realtime|all, got '" + case_ + "'");
+    if (frames_ < 2) return InvalidArgument("--frames: needs at least 2 (the first seeds the warm start), got " + std::to_string(frames_));
+    if (baseline_frames_ < 1) return InvalidArgument("--baseline-frames: must be >= 1");
+    if (eval_samples_ < 1 || eval_samples_ > 64) return InvalidArgument("--eval-pupil-samples: must be in [1, 64]");
+    nlohmann::json cases = nlohmann::json::array();
+    const bool all = case_ == "all";
+
+    std::optional<OfflineReport> fast;
+    if (all || case_ == "offline" || case_ == "offline_exact") {
+      FRO_ASSIGN_OR_RETURN(solver::Scene scene, offline_scene());
+      solver::baseline::OfflineCase oc{offline_spec(), options(solver::ModelKind::kFast, 100), scene, !no_baseline_, !no_quality_, quality()};
+      if (all || case_ == "offline") {
+        FRO_ASSIGN_OR_RETURN(OfflineReport r, solver::baseline::run_offline(oc));
+        cases.push_back(offline_json("offline", r, 1.5, 1024));
+        fast = std::move(r);
+      }
+      if (all || case_ == "offline_exact") {
+        oc.options.model = solver::ModelKind::kExact;
+        oc.run_baseline = !no_baseline_ && !fast;  // run once per geometry: the baseline does not depend on our model
+        FRO_ASSIGN_OR_RETURN(OfflineReport r, solver::baseline::run_offline(oc));
+        if (fast && fast->baseline_ran) {
+          r.baseline = std::move(fast->baseline);
+          r.baseline_ran = true;
+          r.baseline_retina = fast->baseline_retina;
+          r.baseline_note = fast->baseline_note;
+        }
+        cases.push_back(offline_json("offline_exact", r, 15.0, 8192));
+      }
+    }
+    if (all || case_ == "realtime") {
+      solver::ProblemSpec spec = offline_spec();
+      spec.retina = {700, 350, 38.0, 19.0};
+      solver::baseline::SceneGeometry g;
+      FRO_ASSIGN_OR_RETURN(auto frames, solver::baseline::moving_object_sequence(g, 1.0, 0.4, 0.10, 0.5, frames_));
+      solver::baseline::RealtimeCase rc{spec, options(solver::ModelKind::kFast, 5), std::move(frames), !no_baseline_,
+                                        baseline_frames_, !no_quality_, quality()};
+      FRO_ASSIGN_OR_RETURN(RealtimeReport r, solver::baseline::run_realtime(rc));
+      const bool q = !no_quality_;
+      nlohmann::json j = {{"name", "realtime"},
+                          {"solves_per_s", r.solves_per_s},
+                          {"iteration_solves_per_s", r.iteration_solves_per_s},
+                          {"frames_timed", r.frames_timed},
+                          {"peak_rss_mb", mb(r.ours.peak_rss_bytes)},
+                          {"goal_solves_per_s", 30.0},
+                          {"goal_met", r.solves_per_s >= 30.0},
+                          {"ours", side_json(r.ours, q)}};
+      if (q) j["worst_gaze_fpsnr_db"] = r.ours.quality.worst_gaze_fpsnr_db;
+      if (r.baseline_ran) {
+        j["baseline_solves_per_s"] = r.baseline_solves_per_s;
+        j["baseline_iteration_solves_per_s"] = r.baseline_iteration_solves_per_s;
+        j["baseline_frames_timed"] = r.baseline_frames_timed;
+        j["speedup"] = r.solves_per_s / r.baseline_solves_per_s;
+        j["baseline_peak_rss_mb"] = mb(r.baseline.peak_rss_bytes);
+        if (q) j["baseline_worst_gaze_fpsnr_db"] = r.baseline.quality.worst_gaze_fpsnr_db;
+        j["baseline"] = side_json(r.baseline, q);
+      }
+      cases.push_back(j);
+    }
+    return nlohmann::json{{"class", "BENCH"}, {"scene", scene_}, {"threads", threads_}, {"cases", cases}};
+  }
+
+  static std::string human(const nlohmann::json& j) {
+    std::ostringstream os;
+    char line[320];
+    for (const auto& c : j["cases"]) {
+      const std::string n = c["name"];
+      if (c.contains("time_s")) {
+        std::snprintf(line, sizeof line, "%-14s ours %8.3f s  %7.1f MB", n.c_str(), c["time_s"].get<double>(), c["peak_rss_mb"].get<double>());
+        os << line;
+        if (c.contains("baseline_time_s")) {
+          std::snprintf(line, sizeof line, "   baseline %8.3f s  %7.1f MB   speedup %6.1fx", c["baseline_time_s"].get<double>(),
+                        c["baseline_peak_rss_mb"].get<double>(), c["speedup"].get<double>());
+          os << line;
+        }
+      } else {
+        std::snprintf(line, sizeof line, "%-14s ours %8.2f solves/s  %7.1f MB", n.c_str(), c["solves_per_s"].get<double>(),
+                      c["peak_rss_mb"].get<double>());
+        os << line;
+        if (c.contains("baseline_solves_per_s")) {
+          std::snprintf(line, sizeof line, "   baseline %8.2f solves/s   speedup %6.1fx", c["baseline_solves_per_s"].get<double>(),
+                        c["speedup"].get<double>());
+          os << line;
+        }
+      }
+      if (c.contains("worst_gaze_fpsnr_db")) {
+        std::snprintf(line, sizeof line, "   worst-gaze F_PSNR %.2f dB", c["worst_gaze_fpsnr_db"].get<double>());
+        os << line;
+        if (c.contains("baseline_worst_gaze_fpsnr_db")) {
+          std::snprintf(line, sizeof line, " (baseline %.2f dB)", c["baseline_worst_gaze_fpsnr_db"].get<double>());
+          os << line;
+        }
+      }
+      os << (c["goal_met"].get<bool>() ? "   goal met" : "   goal NOT met") << "\n";
+    }
+    return os.str();
+  }
+
+  std::string case_ = "all", scene_ = "rgbd", out_;
+  int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11;
+  bool no_baseline_ = false, no_quality_ = false;
+};
+
+}  // namespace
+FRO_REGISTER_COMMAND("fro", BenchCommand);
+}  // namespace fro
