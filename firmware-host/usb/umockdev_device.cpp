@@ -18,7 +18,7 @@ std::string hex(const std::vector<uint8_t>& bytes) {
   std::string out;
   char two[3];
   for (uint8_t b : bytes) {
-    std::snprintf(two, sizeof two, "%02x", b);
+    std::snprintf(two, sizeof two, "%02X", b);  // umockdev refuses lowercase hex
     out += two;
   }
   return out;
@@ -194,6 +194,10 @@ struct UmockdevUsbDevice::Impl {
         umockdev_ioctl_client_complete(client, -1, EINVAL);
         return TRUE;
       }
+      case USBDEVFS_DISCONNECT_CLAIM:
+        // libusb's claim with auto-detach: no kernel driver is bound to a vendor interface here.
+        umockdev_ioctl_client_complete(client, 0, 0);
+        return TRUE;
       default:
         return FALSE;  // umockdev's defaults: claim, release, ...
     }
