@@ -1,1 +1,16 @@
-fro_module(daemon DEPS fro::core)
+# daemon/: frod (the rig's controller) and froctl (its client). The library holds the protocol,
+# server, state machine, jobs, streaming pipeline and controller; rig_workbench.cpp wires them to
+# the modules through rig/ (the rig assembly).
+file(GLOB _daemon_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+add_library(fro_daemon STATIC ${_daemon_srcs})
+target_include_directories(fro_daemon PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(fro_daemon PUBLIC fro::core nlohmann_json::nlohmann_json ${OpenCV_LIBS} Threads::Threads)
+add_library(fro::daemon ALIAS fro_daemon)
+
+add_executable(frod frod/main.cpp)
+target_link_libraries(frod PRIVATE fro::daemon)
+
+# froctl's subcommands register themselves, so they are compiled into the executable directly.
+file(GLOB _froctl_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/froctl/*.cpp)
+add_executable(froctl ${_froctl_srcs})
+target_link_libraries(froctl PRIVATE fro::daemon fro::cli)

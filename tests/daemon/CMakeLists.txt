@@ -1,0 +1,14 @@
+# The daemon suite: protocol, server, state machine, jobs, streaming pipeline and controller, and
+# frod itself (started as a process on the simulated rig). Every test here runs threads (the
+# server's I/O loop, jobs, the pipeline's stages), so the suite carries the "threads" label for the
+# TSan stage; fro_test() cannot add a label, hence the explicit target.
+file(GLOB _daemon_test_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+add_executable(test_daemon ${_daemon_test_srcs})
+target_link_libraries(test_daemon PRIVATE fro::daemon GTest::gtest GTest::gtest_main GTest::gmock)
+target_compile_definitions(test_daemon PRIVATE FRO_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FRO_BINARY_DIR="${PROJECT_BINARY_DIR}")
+set_target_properties(test_daemon PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
+# The process tests start bin/frod and run bin/froctl.
+# (test_daemon needs frod and froctl built: see the dependency below)
+include(GoogleTest)
+gtest_discover_tests(test_daemon DISCOVERY_MODE PRE_TEST
+  PROPERTIES LABELS "daemon;threads" ENVIRONMENT "FRO_BIN_DIR=${PROJECT_BINARY_DIR}/bin")
