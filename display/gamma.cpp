@@ -5,6 +5,10 @@
 #include <cmath>
 #include <limits>
 
+#ifdef __AVX2__
+#include <immintrin.h>
+#endif
+
 namespace fro::display {
 
 namespace {
@@ -67,6 +71,98 @@ uint32_t mix32(uint32_t x) {  // lowbias32 (Wellons): a fast hash with good aval
   x ^= x >> 16;
   return x;
 }
+
+#ifdef __AVX2__
+// log2 of positive normal floats: exponent plus 2 atanh((m - 1) / (m + 1)) / ln 2 for the
+// mantissa m in [sqrt(1/2), sqrt(2)); the series' first omitted term is below 1e-10.
+inline __m256 log2_ps(__m256 x) {
+  const __m256i bits = _mm256_castps_si256(x);
+  __m256i exponent = _mm256_sub_epi32(_mm256_srli_epi32(bits, 23), _mm256_set1_epi32(127));
+  __m256 m = _mm256_castsi256_ps(_mm256_or_si256(_mm256_and_si256(bits, _mm256_set1_epi32(0x007FFFFF)), _mm256_set1_epi32(0x3F800000)));
+  const __m256 big = _mm256_cmp_ps(m, _mm256_set1_ps(1.41421356f), _CMP_GT_OQ);
+  m = _mm256_blendv_ps(m, _mm256_mul_ps(m, _mm256_set1_ps(0.5f)), big);
+  exponent = _mm256_sub_epi32(exponent, _mm256_castps_si256(big));  // mask -1: exponent + 1
+  const __m256 one = _mm256_set1_ps(1.0f);
+  const __m256 t = _mm256_div_ps(_mm256_sub_ps(m, one), _mm256_add_ps(m, one));
+  const __m256 t2 = _mm256_mul_ps(t, t);
+  __m256 p = _mm256_set1_ps(1.0f / 11);
+  p = _mm256_fmadd_ps(p, t2, _mm256_set1_ps(1.0f / 9));
+  p = _mm256_fmadd_ps(p, t2, _mm256_set1_ps(1.0f / 7));
+  p = _mm256_fmadd_ps(p, t2, _mm256_set1_ps(1.0f / 5));
+  p = _mm256_fmadd_ps(p, t2, _mm256_set1_ps(1.0f / 3));
+  p = _mm256_fmadd_ps(p, t2, one);
+  const __m256 ln_m = _mm256_mul_ps(_mm256_mul_ps(p, t), _mm256_set1_ps(2.0f));
+  return _mm256_fmadd_ps(ln_m, _mm256_set1_ps(1.44269504f), _mm256_cvtepi32_ps(exponent));
+}
+
+// 2^y for y in about [-120, 0]: 2^round(y) by the exponent bits, 2^f (|f| <= 1/2) by Taylor to
+// the 7th power (error below 3e-9).
+inline __m256 exp2_ps(__m256 y) {
+  const __m256 n = _mm256_round_ps(y, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  const __m256 g = _mm256_mul_ps(_mm256_sub_ps(y, n), _mm256_set1_ps(0.693147181f));
+  __m256 p = _mm256_set1_ps(1.0f / 5040);
+  p = _mm256_fmadd_ps(p, g, _mm256_set1_ps(1.0f / 720));
+  p = _mm256_fmadd_ps(p, g, _mm256_set1_ps(1.0f / 120));
+  p = _mm256_fmadd_ps(p, g, _mm256_set1_ps(1.0f / 24));
+  p = _mm256_fmadd_ps(p, g, _mm256_set1_ps(1.0f / 6));
+  p = _mm256_fmadd_ps(p, g, _mm256_set1_ps(0.5f));
+  p = _mm256_fmadd_ps(p, g, _mm256_set1_ps(1.0f));
+  p = _mm256_fmadd_ps(p, g, _mm256_set1_ps(1.0f));
+  const __m256i scale = _mm256_slli_epi32(_mm256_cvtps_epi32(n), 23);
+  return _mm256_castsi256_ps(_mm256_add_epi32(_mm256_castps_si256(p), scale));
+}
+
+// 255 encode(v) for v already clamped to [0, 1], to within about 3e-4 of a code: one evaluator per
+// transfer function, its constants loaded into registers once per row.
+struct LinearEval {
+  __m256 operator()(__m256 v) const { return _mm256_mul_ps(v, _mm256_set1_ps(255.0f)); }
+};
+
+// sRGB by the mantissa polynomial and exponent scale (gamma.h: srgb_poly_, srgb_scale_).
+struct SrgbEval {
+  SrgbEval(const float* poly, const float* scale) {
+    for (int i = 0; i < 9; ++i) c[i] = _mm256_set1_ps(poly[i]);
+    scales = _mm256_loadu_ps(scale);
+    scale9 = _mm256_set1_ps(scale[8]);
+  }
+  __m256 operator()(__m256 v) const {
+    const __m256 below_one = _mm256_min_ps(v, _mm256_set1_ps(0.99999994f));  // keeps k >= 1
+    const __m256i bits = _mm256_castps_si256(below_one);
+    const __m256i k_minus_1 = _mm256_sub_epi32(_mm256_set1_epi32(126), _mm256_srli_epi32(bits, 23));
+    const __m256 m = _mm256_castsi256_ps(_mm256_or_si256(_mm256_and_si256(bits, _mm256_set1_epi32(0x007FFFFF)), _mm256_set1_epi32(0x3F800000)));
+    const __m256 t = _mm256_fmsub_ps(m, _mm256_set1_ps(2.0f), _mm256_set1_ps(3.0f));
+    __m256 p = _mm256_fmadd_ps(c[8], t, c[7]);
+    p = _mm256_fmadd_ps(p, t, c[6]);
+    p = _mm256_fmadd_ps(p, t, c[5]);
+    p = _mm256_fmadd_ps(p, t, c[4]);
+    p = _mm256_fmadd_ps(p, t, c[3]);
+    p = _mm256_fmadd_ps(p, t, c[2]);
+    p = _mm256_fmadd_ps(p, t, c[1]);
+    p = _mm256_fmadd_ps(p, t, c[0]);
+    const __m256 s8 = _mm256_permutevar8x32_ps(scales, _mm256_and_si256(k_minus_1, _mm256_set1_epi32(7)));
+    const __m256 s = _mm256_blendv_ps(s8, scale9, _mm256_castsi256_ps(_mm256_cmpeq_epi32(k_minus_1, _mm256_set1_epi32(8))));
+    const __m256 power = _mm256_fmsub_ps(p, s, _mm256_set1_ps(0.055f * 255.0f));
+    const __m256 linear = _mm256_mul_ps(v, _mm256_set1_ps(12.92f * 255.0f));
+    return _mm256_blendv_ps(power, linear, _mm256_cmp_ps(v, _mm256_set1_ps(0.0031308f), _CMP_LE_OQ));
+  }
+  __m256 c[9];
+  __m256 scales, scale9;
+};
+
+// Gamma 2.2 through log2 and exp2 (its codes reach far below sRGB's knee, so no short table).
+struct Gamma22Eval {
+  __m256 operator()(__m256 v) const {
+    const __m256 l2 = log2_ps(_mm256_max_ps(v, _mm256_set1_ps(1e-30f)));  // log2 needs a positive normal
+    const __m256 e = _mm256_mul_ps(exp2_ps(_mm256_mul_ps(l2, _mm256_set1_ps(1.0f / 2.2f))), _mm256_set1_ps(255.0f));
+    return _mm256_and_ps(e, _mm256_cmp_ps(v, _mm256_setzero_ps(), _CMP_GT_OQ));  // 0 stays 0
+  }
+};
+
+inline void store_codes(__m256i c, uint8_t* out) {
+  const __m128i words = _mm_packus_epi32(_mm256_castsi256_si128(c), _mm256_extracti128_si256(c, 1));
+  _mm_storel_epi64(reinterpret_cast<__m128i*>(out), _mm_packus_epi16(words, words));
+}
+#endif
 
 }  // namespace
 
@@ -135,56 +231,172 @@ Result<DitherMode> parse_dither_mode(const std::string& text, const std::string&
   return InvalidArgument(what + ": '" + text + "' is not a dither mode (expected none, ordered or noise)");
 }
 
+namespace {
+// Monomial coefficients (in t on [-1, 1]) of the degree-n Chebyshev interpolant of f(m), m = (t + 3) / 2.
+template <typename F>
+std::array<double, 9> chebyshev_monomial(F f) {
+  constexpr int n = 8;
+  std::array<double, n + 1> c{};
+  for (int j = 0; j <= n; ++j) {
+    double sum = 0;
+    for (int k = 0; k <= n; ++k) {
+      const double theta = CV_PI * (k + 0.5) / (n + 1);
+      sum += f((std::cos(theta) + 3) / 2) * std::cos(j * theta);
+    }
+    c[j] = sum * (j == 0 ? 1.0 : 2.0) / (n + 1);
+  }
+  // Sum of c_j T_j(t) as a polynomial: T_{j+1} = 2 t T_j - T_{j-1}.
+  std::array<double, n + 1> mono{}, prev{}, cur{}, next{};
+  prev[0] = 1;  // T0
+  cur[1] = 1;   // T1
+  for (int i = 0; i <= n; ++i) mono[i] += c[0] * prev[i] + c[1] * cur[i];
+  for (int j = 2; j <= n; ++j) {
+    next.fill(0);
+    for (int i = 0; i < n; ++i) next[i + 1] += 2 * cur[i];
+    for (int i = 0; i <= n; ++i) next[i] -= prev[i];
+    for (int i = 0; i <= n; ++i) mono[i] += c[j] * next[i];
+    prev = cur;
+    cur = next;
+  }
+  return mono;
+}
+}  // namespace
+
 Encoder::Encoder(TransferFunction tf, DitherMode dither)
     : tf_(tf), dither_(dither), thresholds_(thresholds_for(tf)), decode_(decode_table(tf)) {
-  // Tables are indexed by u = sqrt(L): in that domain the bins are narrower than the spacing of the
-  // code thresholds for all three transfer functions (gamma 2.2 crowds its first codes below
-  // L = 1e-5), so one step of correction up or down makes a lookup exact.
-  code_table_.resize(kTableSize);
-  for (int i = 0; i < kTableSize; ++i) {
-    const double u = static_cast<double>(i) / (kTableSize - 1);
+  code_table_.resize(kCodeBins);
+  for (int i = 0; i < kCodeBins; ++i) {
+    const double u = static_cast<double>(i) / (kCodeBins - 1);
     code_table_[i] = code_by_search(static_cast<float>(u * u), thresholds_);
   }
-  encoded_table_.resize(kTableSize + 1);
-  for (int i = 0; i <= kTableSize; ++i) {
-    const double u = std::min(1.0, static_cast<double>(i) / (kTableSize - 1));
+  const std::array<double, 9> poly = chebyshev_monomial([](double m) { return std::pow(m, 1.0 / 2.4); });
+  for (int i = 0; i < 9; ++i) srgb_poly_[i] = static_cast<float>(poly[i]);
+  for (int k = 1; k <= 9; ++k) srgb_scale_[k - 1] = static_cast<float>(255.0 * 1.055 * std::pow(2.0, -k / 2.4));
+  encoded_table_.resize(kEncodedBins + 2);
+  for (int i = 0; i <= kEncodedBins + 1; ++i) {
+    const double u = std::min(1.0, static_cast<double>(i) / kEncodedBins);
     encoded_table_[i] = static_cast<float>(255.0 * encode(u * u, tf));
   }
 }
 
 uint8_t Encoder::encode_exact(float linear) const {
   const float v = clamp01f(linear);
-  int c = code_table_[static_cast<int>(std::sqrt(v) * static_cast<float>(kTableSize - 1))];
-  // The table holds the code of the bin's lower edge; float rounding of sqrt(v) * 65535 may land
-  // one bin off, so correct by one threshold either way (tests check this against the search).
+  int c = code_table_[static_cast<int>(std::sqrt(v) * static_cast<float>(kCodeBins - 1))];
+  // The table holds the code of the bin's lower edge; at most one threshold lies inside a bin,
+  // and float rounding may land one bin off, so one step up or down makes it exact (the tests
+  // check this against the search at every threshold).
   c += v >= thresholds_[c + 1];
   c -= v < thresholds_[c];
   return static_cast<uint8_t>(c);
 }
 
-void Encoder::encode_row(const float* linear, int count, uint8_t* out, int out_step, int x0, int y, int channel,
-                         uint64_t frame) const {
-  if (dither_ == DitherMode::kNone) {
-    for (int i = 0; i < count; ++i) out[i * out_step] = encode_exact(linear[i]);
-    return;
+float Encoder::encoded_value(float linear) const {
+  const float pos = std::sqrt(clamp01f(linear)) * static_cast<float>(kEncodedBins);
+  const int j = static_cast<int>(pos);
+  return encoded_table_[j] + (pos - static_cast<float>(j)) * (encoded_table_[j + 1] - encoded_table_[j]);
+}
+
+#ifdef __AVX2__
+namespace {
+// Rounds a fast evaluation of 255 encode(L); a lane within 1e-3 of a half code (where the
+// evaluation's error could round it the wrong way) sends its 8 samples to the exact lookup.
+// Returns how many samples it did; the caller finishes the rest exactly.
+template <typename Eval, typename Exact>
+int plain_loop(const Eval& eval, const Exact& exact, const float* linear, int count, uint8_t* out) {
+  const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f), half = _mm256_set1_ps(0.5f);
+  const __m256 lo = _mm256_set1_ps(1e-3f), hi = _mm256_set1_ps(1.0f - 1e-3f);
+  int i = 0;
+  for (; i + 8 <= count; i += 8) {
+    // max(v, 0) returns 0 for NaN (its second operand), then min(., 1).
+    const __m256 v = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(linear + i), zero), one);
+    const __m256 r = _mm256_add_ps(eval(v), half);
+    const __m256 fl = _mm256_floor_ps(r);
+    const __m256 frac = _mm256_sub_ps(r, fl);
+    const __m256 close = _mm256_or_ps(_mm256_cmp_ps(frac, lo, _CMP_LT_OQ), _mm256_cmp_ps(frac, hi, _CMP_GT_OQ));
+    if (_mm256_movemask_ps(close) != 0) {
+      for (int k = 0; k < 8; ++k) out[i + k] = exact(linear[i + k]);
+      continue;
+    }
+    store_codes(_mm256_cvttps_epi32(fl), out + i);
   }
-  const float* table = encoded_table_.data();
+  return i;
+}
+
+template <typename Eval>
+void ordered_loop(const Eval& eval, const float* row, const float* linear, int count, uint8_t* out, int x0, int dx) {
+  const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f), top = _mm256_set1_ps(255.0f);
+  const __m256 base = _mm256_load_ps(row);
+  const __m256i lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), seven = _mm256_set1_epi32(7);
+  for (int i = 0; i + 8 <= count; i += 8) {
+    const __m256 t = _mm256_permutevar8x32_ps(base, _mm256_and_si256(_mm256_add_epi32(lanes, _mm256_set1_epi32(x0 + i + dx)), seven));
+    const __m256 v = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(linear + i), zero), one);
+    const __m256 e = _mm256_max_ps(eval(v), zero);
+    store_codes(_mm256_cvttps_epi32(_mm256_min_ps(_mm256_add_ps(e, t), top)), out + i);
+  }
+}
+}  // namespace
+#endif
+
+void Encoder::encode_plain(const float* linear, int count, uint8_t* out) const {
+  int i = 0;
+#ifdef __AVX2__
+  const auto exact = [this](float v) { return encode_exact(v); };
+  switch (tf_) {
+    case TransferFunction::kSrgb: i = plain_loop(SrgbEval(srgb_poly_.data(), srgb_scale_.data()), exact, linear, count, out); break;
+    case TransferFunction::kGamma22: i = plain_loop(Gamma22Eval(), exact, linear, count, out); break;
+    case TransferFunction::kLinear: i = plain_loop(LinearEval(), exact, linear, count, out); break;
+  }
+#endif
+  for (; i < count; ++i) out[i] = encode_exact(linear[i]);
+}
+
+void Encoder::encode_ordered(const float* linear, int count, uint8_t* out, int x0, int y, int channel, uint64_t frame) const {
   // The tile shifts every frame; over 64 frames each pixel meets all 64 thresholds once.
   const int phase = static_cast<int>(frame & 63);
-  const int bayer_dx = (3 * (phase & 7) + 5 * channel) & 7, bayer_dy = (5 * (phase >> 3) + 3 * channel) & 7;
-  const uint8_t* bayer_row = kBayer8[(y + bayer_dy) & 7];
+  const int dx = (3 * (phase & 7) + 5 * channel) & 7, dy = (5 * (phase >> 3) + 3 * channel) & 7;
+  alignas(32) float row[8];
+  for (int k = 0; k < 8; ++k) row[k] = (kBayer8[(y + dy) & 7][k] + 0.5f) * (1.0f / 64.0f);
+  int i = 0;
+#ifdef __AVX2__
+  switch (tf_) {
+    case TransferFunction::kSrgb: ordered_loop(SrgbEval(srgb_poly_.data(), srgb_scale_.data()), row, linear, count, out, x0, dx); break;
+    case TransferFunction::kGamma22: ordered_loop(Gamma22Eval(), row, linear, count, out, x0, dx); break;
+    case TransferFunction::kLinear: ordered_loop(LinearEval(), row, linear, count, out, x0, dx); break;
+  }
+  i = count - count % 8;
+#endif
+  for (; i < count; ++i) {
+    const int c = static_cast<int>(encoded_value(linear[i]) + row[(x0 + i + dx) & 7]);  // >= 0: truncation is floor
+    out[i] = static_cast<uint8_t>(c > 255 ? 255 : c);
+  }
+}
+
+void Encoder::encode_noise(const float* linear, int count, uint8_t* out, int x0, int y, int channel, uint64_t frame) const {
   const uint32_t row_seed = mix32(static_cast<uint32_t>(y) * 0x9e3779b9U ^ static_cast<uint32_t>(channel) * 0x85ebca6bU ^
                                   mix32(static_cast<uint32_t>(frame) ^ static_cast<uint32_t>(frame >> 32) * 0xc2b2ae35U));
   for (int i = 0; i < count; ++i) {
-    const float pos = std::sqrt(clamp01f(linear[i])) * static_cast<float>(kTableSize - 1);
-    const int j = static_cast<int>(pos);
-    const float e = table[j] + (pos - static_cast<float>(j)) * (table[j + 1] - table[j]);
-    const int x = x0 + i;
-    float t;
-    if (dither_ == DitherMode::kOrdered) t = (bayer_row[(x + bayer_dx) & 7] + 0.5f) * (1.0f / 64.0f);
-    else t = static_cast<float>(mix32(row_seed ^ (static_cast<uint32_t>(x) * 0x27d4eb2fU)) >> 8) * (1.0f / 16777216.0f);
-    const int c = static_cast<int>(e + t);  // e + t >= 0, so truncation is floor
-    out[i * out_step] = static_cast<uint8_t>(c > 255 ? 255 : c);
+    const uint32_t h = mix32(row_seed ^ (static_cast<uint32_t>(x0 + i) * 0x27d4eb2fU));
+    const float t = static_cast<float>(h >> 8) * (1.0f / 16777216.0f);
+    const int c = static_cast<int>(encoded_value(linear[i]) + t);
+    out[i] = static_cast<uint8_t>(c > 255 ? 255 : c);
+  }
+}
+
+void Encoder::encode_row(const float* linear, int count, uint8_t* out, int out_step, int x0, int y, int channel,
+                         uint64_t frame) const {
+  if (out_step != 1) {  // encode contiguously, then spread
+    uint8_t buffer[512];
+    for (int i = 0; i < count; i += 512) {
+      const int n = std::min(512, count - i);
+      encode_row(linear + i, n, buffer, 1, x0 + i, y, channel, frame);
+      for (int k = 0; k < n; ++k) out[(i + k) * out_step] = buffer[k];
+    }
+    return;
+  }
+  switch (dither_) {
+    case DitherMode::kNone: return encode_plain(linear, count, out);
+    case DitherMode::kOrdered: return encode_ordered(linear, count, out, x0, y, channel, frame);
+    case DitherMode::kNoise: return encode_noise(linear, count, out, x0, y, channel, frame);
   }
 }
 
@@ -192,22 +404,16 @@ Result<cv::Mat> Encoder::encode_image(const cv::Mat& linear, uint64_t frame) con
   if (linear.empty()) return InvalidArgument("encode_image: the image is empty");
   if (linear.depth() != CV_32F || (linear.channels() != 1 && linear.channels() != 3))
     return InvalidArgument("encode_image: expected CV_32FC1 or CV_32FC3 linear light, got type " + std::to_string(linear.type()));
-  const int ch = linear.channels();
-  cv::Mat out(linear.size(), CV_8UC(ch));
-  for (int y = 0; y < linear.rows; ++y) {
-    const float* in = linear.ptr<float>(y);
-    uint8_t* o = out.ptr<uint8_t>(y);
-    if (ch == 1) {
-      encode_row(in, linear.cols, o, 1, 0, y, 0, frame);
-    } else {
-      // Deinterleave through a small buffer so each channel keeps its own dither phase.
-      std::vector<float> plane(linear.cols);
-      for (int c = 0; c < 3; ++c) {
-        for (int x = 0; x < linear.cols; ++x) plane[x] = in[3 * x + c];
-        encode_row(plane.data(), linear.cols, o + c, 3, 0, y, c, frame);
-      }
-    }
+  std::vector<cv::Mat> planes;
+  cv::split(linear, planes);
+  std::vector<cv::Mat> codes(planes.size());
+  for (size_t c = 0; c < planes.size(); ++c) {
+    codes[c].create(linear.size(), CV_8UC1);
+    for (int y = 0; y < linear.rows; ++y)
+      encode_row(planes[c].ptr<float>(y), linear.cols, codes[c].ptr<uint8_t>(y), 1, 0, y, static_cast<int>(c), frame);
   }
+  cv::Mat out;
+  cv::merge(codes, out);
   return out;
 }
 

@@ -70,13 +70,26 @@ class Encoder {
  private:
   uint8_t encode_exact(float linear) const;
 
+  void encode_plain(const float* linear, int count, uint8_t* out) const;
+  void encode_ordered(const float* linear, int count, uint8_t* out, int x0, int y, int channel, uint64_t frame) const;
+  void encode_noise(const float* linear, int count, uint8_t* out, int x0, int y, int channel, uint64_t frame) const;
+  float encoded_value(float linear) const;  // 255 encode(L) from the table
+
   TransferFunction tf_;
   DitherMode dither_;
-  static constexpr int kTableSize = 65536;
-  std::vector<uint8_t> code_table_;      // code at the lower edge of each bin of sqrt(linear)
+  // Tables are indexed by u = sqrt(L): in that domain the code thresholds of all three transfer
+  // functions lie at least 1/510 apart, so bins of 1/1023 hold at most one threshold each.
+  static constexpr int kCodeBins = 1024;
+  static constexpr int kEncodedBins = 4096;
+  std::vector<int32_t> code_table_;      // code at the lower edge of each bin of sqrt(L)
   std::array<float, 257> thresholds_{};  // thresholds_[c]: smallest linear value with code >= c
-  std::vector<float> encoded_table_;     // 255 encode(L) at the bin edges of sqrt(L) (kTableSize + 1)
+  std::vector<float> encoded_table_;     // 255 encode(L) at the bin edges of sqrt(L)
   std::array<float, 256> decode_{};
+  // sRGB's power segment on the vector path: L = m 2^-k (m in [1, 2)), so
+  // 255 (1.055 L^(1/2.4) - 0.055) = srgb_scale_[k - 1] P(2m - 3) - 0.055 * 255, with P a degree-8
+  // Chebyshev fit of m^(1/2.4) (error under 1e-6) and k in 1..9 above the knee.
+  std::array<float, 9> srgb_poly_{};
+  std::array<float, 9> srgb_scale_{};
 };
 
 }  // namespace fro::display

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -33,6 +34,13 @@ AxisSamples make_axis(double scale, double offset, int n) {
     a.w0[i] = static_cast<float>(1 - f);
     a.w1[i] = static_cast<float>(f);
   }
+  for (int i = 0; i < n;) {
+    const int shift = a.index[i] - i;
+    int end = i + 1;
+    while (end < n && a.index[end] - end == shift) ++end;
+    a.runs.push_back({i, end, shift});
+    i = end;
+  }
   return a;
 }
 
@@ -40,41 +48,74 @@ void reverse_axis(AxisSamples& a) {
   std::reverse(a.index.begin(), a.index.end());
   std::reverse(a.w0.begin(), a.w0.end());
   std::reverse(a.w1.begin(), a.w1.end());
+  a.runs.clear();  // reversed axes are only ever read by index (the vertical pass)
 }
 
-// Per-thread buffers of one warp of one channel: the padded source row and two cached rows of
-// the horizontal pass (the vertical pass blends two of them per output row).
-struct RowCache {
-  std::vector<float> padded;
-  std::vector<float> rows[2];
-  int row_of[2] = {-2, -2};  // the padded source row index each slot holds
+// The source rows of one band, deinterleaved into zero-padded planes: padded row r (source row
+// r - 1; rows 0 and H + 1 are black) lives at plane row r - first_row, padded column j + 1 holds
+// source column j.
+struct PaddedBand {
+  int first_row = 0, last_row = -1;  // padded row indices held
+  cv::Mat planes[3];                 // CV_32FC1, (last - first + 1) x (W + 2); one plane for grey input
+  const float* row(int plane, int r) const { return planes[plane].ptr<float>(r - first_row); }
 };
 
-// The horizontal pass of padded source row `r` (0 and H+1 are the zero rows) into `out`.
-void horizontal(const cv::Mat& src, int plane, int r, const AxisSamples& ax, RowCache& cache, float* out) {
-  const int w = src.cols, ch = src.channels();
-  const int n = static_cast<int>(ax.index.size());
-  if (r <= 0 || r > src.rows) {
-    std::fill(out, out + n, 0.0f);
-    return;
+PaddedBand pad_band(const cv::Mat& src, const std::array<ChannelWarp, 3>& warps, int y_begin, int y_end) {
+  PaddedBand band;
+  int lo = std::numeric_limits<int>::max(), hi = std::numeric_limits<int>::min();
+  for (const ChannelWarp& w : warps)
+    for (int y = y_begin; y < y_end; ++y) {
+      if (w.y.w0[y] == 0.0f && w.y.w1[y] == 0.0f) continue;
+      lo = std::min(lo, w.y.index[y]);
+      hi = std::max(hi, w.y.index[y] + 1);
+    }
+  if (lo > hi) return band;  // the whole band is black
+  band.first_row = lo;
+  band.last_row = hi;
+  const int rows = hi - lo + 1, w = src.cols, planes = src.channels() == 1 ? 1 : 3;
+  // Real source rows r0..r1 (padded indices) are split straight into the planes' interiors; only
+  // the border columns and the rows beyond the image are zeroed.
+  const int r0 = std::max(lo, 1), r1 = std::min(hi, src.rows);
+  cv::Mat interior[3];
+  for (int p = 0; p < planes; ++p) {
+    cv::Mat& plane = band.planes[p];
+    plane.create(rows, w + 2, CV_32FC1);
+    plane.col(0).setTo(0);
+    plane.col(w + 1).setTo(0);
+    if (r0 > lo) plane.rowRange(0, std::min(rows, r0 - lo)).setTo(0);
+    if (r1 < hi) plane.rowRange(std::max(0, r1 + 1 - lo), rows).setTo(0);
+    if (r1 >= r0) interior[p] = plane(cv::Range(r0 - lo, r1 + 1 - lo), cv::Range(1, w + 1));
   }
-  float* pad = cache.padded.data();
-  const float* in = src.ptr<float>(r - 1) + plane;
-  pad[0] = 0.0f;
-  pad[w + 1] = 0.0f;
-  for (int x = 0; x < w; ++x) pad[x + 1] = in[x * ch];
-  const int* idx = ax.index.data();
-  const float* w0 = ax.w0.data();
-  const float* w1 = ax.w1.data();
-#pragma omp simd
-  for (int i = 0; i < n; ++i) out[i] = w0[i] * pad[idx[i]] + w1[i] * pad[idx[i] + 1];
+  if (r1 < r0) return band;
+  const cv::Mat rows_in = src.rowRange(r0 - 1, r1);
+  if (planes == 1) rows_in.copyTo(interior[0]);
+  else cv::split(rows_in, interior);  // writes into the views: same size and type, no reallocation
+  return band;
 }
 
-const float* cached_row(const cv::Mat& src, int plane, int r, int keep, const AxisSamples& ax, RowCache& cache) {
+// Two cached rows of the horizontal pass of one channel (the vertical pass blends two per row).
+struct RowCache {
+  std::vector<float> rows[2];
+  int row_of[2] = {-2, -2};  // the padded source row each slot holds
+};
+
+// The horizontal pass of padded row `r` of `plane` into `out`.
+void horizontal(const PaddedBand& band, int plane, int r, const AxisSamples& ax, float* out) {
+  const float* pad = band.row(plane, r);
+  const float* w0 = ax.w0.data();
+  const float* w1 = ax.w1.data();
+  for (const AxisSamples::Run& run : ax.runs) {
+    const float* p = pad + run.shift;
+#pragma omp simd
+    for (int i = run.begin; i < run.end; ++i) out[i] = w0[i] * p[i] + w1[i] * p[i + 1];
+  }
+}
+
+const float* cached_row(const PaddedBand& band, int plane, int r, int keep, const AxisSamples& ax, RowCache& cache) {
   for (int s = 0; s < 2; ++s)
     if (cache.row_of[s] == r) return cache.rows[s].data();
   const int slot = cache.row_of[0] == keep ? 1 : 0;  // never evict the other row this output needs
-  horizontal(src, plane, r, ax, cache, cache.rows[slot].data());
+  horizontal(band, plane, r, ax, cache.rows[slot].data());
   cache.row_of[slot] = r;
   return cache.rows[slot].data();
 }
@@ -123,8 +164,8 @@ Status OutputPipeline::set_alignment(size_t layer, const LayerAlignment& alignme
   panel.alignment = alignment;
   for (Channel c : kChannels) {
     ChannelWarp w = make_channel_warp(alignment[c], panel.size);
-    // The flip is folded into the sample tables: panel column X shows viewer column W - 1 - X.
-    if (panel.mirror_x) reverse_axis(w.x);
+    // The vertical flip is folded into the row tables: panel row Y shows viewer row H - 1 - Y. The
+    // horizontal one reverses each finished row, so the x pass keeps its contiguous runs.
     if (panel.mirror_y) reverse_axis(w.y);
     warps_[layer][bgr_index(c)] = std::move(w);
   }
@@ -158,15 +199,20 @@ namespace {
 
 // Rows [y_begin, y_end) of one layer: all three channels warped, flipped, and either encoded into
 // the interleaved BGR `codes` or written as floats into `floats` (CV_32FC3).
-void run_band(const cv::Mat& src, const std::array<ChannelWarp, 3>& warps, const Encoder& encoder, uint64_t frame,
-              int y_begin, int y_end, cv::Mat* codes, cv::Mat* floats) {
+void run_band(const cv::Mat& src, const std::array<ChannelWarp, 3>& warps, bool mirror_x, const Encoder& encoder,
+              uint64_t frame, int y_begin, int y_end, cv::Mat* codes, cv::Mat* floats) {
   const int w = src.cols;
   const bool grey = src.channels() == 1;
-  std::vector<float> blended(w);
+  const PaddedBand band = pad_band(src, warps, y_begin, y_end);
+  std::vector<float> blended(w), reversed(w);
+  // Codes go to planes first (the encoder's vector path writes contiguous bytes), then one merge
+  // interleaves the band into BGR.
+  cv::Mat planes[3];
+  if (codes)
+    for (auto& p : planes) p.create(y_end - y_begin, w, CV_8UC1);
   for (int plane = 0; plane < 3; ++plane) {
     const ChannelWarp& warp = warps[plane];
     RowCache cache;
-    cache.padded.resize(w + 2);
     cache.rows[0].resize(w);
     cache.rows[1].resize(w);
     const int src_plane = grey ? 0 : plane;
@@ -177,22 +223,32 @@ void run_band(const cv::Mat& src, const std::array<ChannelWarp, 3>& warps, const
       if (v0 == 0.0f && v1 == 0.0f) {
         std::fill(out, out + w, 0.0f);
       } else if (v1 == 0.0f) {
-        const float* a = cached_row(src, src_plane, r, -2, warp.x, cache);
+        const float* a = cached_row(band, src_plane, r, -2, warp.x, cache);
 #pragma omp simd
         for (int x = 0; x < w; ++x) out[x] = v0 * a[x];
       } else {
-        const float* a = cached_row(src, src_plane, r, r + 1, warp.x, cache);
-        const float* b = cached_row(src, src_plane, r + 1, r, warp.x, cache);
+        const float* a = cached_row(band, src_plane, r, r + 1, warp.x, cache);
+        const float* b = cached_row(band, src_plane, r + 1, r, warp.x, cache);
 #pragma omp simd
         for (int x = 0; x < w; ++x) out[x] = v0 * a[x] + v1 * b[x];
       }
+      if (mirror_x) {
+        float* flipped = reversed.data();
+#pragma omp simd
+        for (int x = 0; x < w; ++x) flipped[x] = out[w - 1 - x];
+        out = flipped;
+      }
       if (codes) {
-        encoder.encode_row(out, w, codes->ptr<uint8_t>(y) + plane, 3, 0, y, plane, frame);
+        encoder.encode_row(out, w, planes[plane].ptr<uint8_t>(y - y_begin), 1, 0, y, plane, frame);
       } else {
         float* f = floats->ptr<float>(y) + plane;
         for (int x = 0; x < w; ++x) f[3 * x] = out[x];
       }
     }
+  }
+  if (codes && y_end > y_begin) {
+    cv::Mat rows = codes->rowRange(y_begin, y_end);
+    cv::merge(planes, 3, rows);
   }
 }
 
@@ -201,14 +257,14 @@ void run_band(const cv::Mat& src, const std::array<ChannelWarp, 3>& warps, const
 Result<cv::Mat> OutputPipeline::align(size_t layer, const cv::Mat& linear) const {
   FRO_RETURN_IF_ERROR(check_input(layer, linear));
   cv::Mat out(linear.size(), CV_32FC3);
-  run_band(linear, warps_[layer], encoder_, 0, 0, linear.rows, nullptr, &out);
+  run_band(linear, warps_[layer], options_.panels[layer].mirror_x, encoder_, 0, 0, linear.rows, nullptr, &out);
   return out;
 }
 
 Status OutputPipeline::process(size_t layer, const cv::Mat& linear, uint64_t frame_index, cv::Mat& encoded_bgr8) const {
   FRO_RETURN_IF_ERROR(check_input(layer, linear));
   encoded_bgr8.create(linear.size(), CV_8UC3);
-  run_band(linear, warps_[layer], encoder_, frame_index, 0, linear.rows, &encoded_bgr8, nullptr);
+  run_band(linear, warps_[layer], options_.panels[layer].mirror_x, encoder_, frame_index, 0, linear.rows, &encoded_bgr8, nullptr);
   return Status::Ok();
 }
 
@@ -231,7 +287,7 @@ Status OutputPipeline::process_frame(const std::vector<cv::Mat>& layers, uint64_
     const size_t layer = static_cast<size_t>(t / kBandsPerLayer);
     const int band = t % kBandsPerLayer, rows = layers[layer].rows;
     const int y0 = rows * band / kBandsPerLayer, y1 = rows * (band + 1) / kBandsPerLayer;
-    run_band(layers[layer], warps_[layer], encoder_, frame_index, y0, y1, &encoded[layer], nullptr);
+    run_band(layers[layer], warps_[layer], options_.panels[layer].mirror_x, encoder_, frame_index, y0, y1, &encoded[layer], nullptr);
   }
   return Status::Ok();
 }

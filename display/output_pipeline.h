@@ -36,9 +36,15 @@ Status validate(const OutputPipelineOptions& options);
 struct AxisSamples {
   std::vector<int> index;  // first of the two source samples, in a zero-padded line (source + 1)
   std::vector<float> w0, w1;
+  // Stretches of output [begin, end) where index = i + shift: there the pass reads the source
+  // contiguously and vectorizes (a scale near 1 gives a few long runs per line).
+  struct Run {
+    int begin, end, shift;
+  };
+  std::vector<Run> runs;
 };
 struct ChannelWarp {
-  AxisSamples x, y;
+  AxisSamples x, y;  // x in viewer order; the mirror flips are applied by the pipeline
   bool identity = false;
 };
 

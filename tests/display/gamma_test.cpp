@@ -51,7 +51,7 @@ TEST(Gamma, EncoderTablesEqualTheReferenceEverywhere) {
   for (TransferFunction tf : kAll) {
     Encoder enc(tf, DitherMode::kNone);
     std::vector<float> values;
-    for (int i = 0; i <= 200000; ++i) values.push_back(static_cast<float>(i) / 200000.0f);
+    for (int i = 0; i <= 1000000; ++i) values.push_back(static_cast<float>(i) / 1000000.0f);
     for (int c = 0; c < 256; ++c) {
       const double t = decode((c + 0.5) / 255.0, tf);
       const float f = static_cast<float>(t);
