@@ -215,7 +215,7 @@ class ExactModel final : public ForwardModel {
 
   void apply(const float* x, float* y) const override {
     const std::int64_t nb = num_blocks();
-#pragma omp parallel for schedule(dynamic)
+#pragma omp parallel for schedule(dynamic) if (nb > 16)
     for (std::int64_t b = 0; b < nb; ++b) {
       const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
       if (precomputed_) {
@@ -235,7 +235,7 @@ class ExactModel final : public ForwardModel {
   void adjoint(const float* y, float* x) const override {
     const std::int64_t n = cols(), nb = num_blocks();
     std::fill(x, x + n, 0.f);
-#pragma omp parallel
+#pragma omp parallel if (nb > 16)
     {
       std::vector<float> local(static_cast<size_t>(n), 0.f);
 #pragma omp for schedule(dynamic) nowait
@@ -271,7 +271,7 @@ class ExactModel final : public ForwardModel {
   void precompute() {
     const std::int64_t nb = num_blocks();
     blocks_.resize(static_cast<size_t>(nb));
-#pragma omp parallel
+#pragma omp parallel if (nb > 16)
     {
       RowScratch sc;
 #pragma omp for schedule(dynamic)
@@ -362,7 +362,7 @@ class FastModel final : public ForwardModel {
         const auto& ls = setup_.stack.layers[j].sampling;
         const PlaneMap pm = detail::make_plane_map(chief, {0, 0}, setup_.retina, setup_.stack.layers[j].depth_d, ls);
         BilinearTap* out = warp_.data() + (static_cast<std::int64_t>(v) * L + j) * R;
-#pragma omp parallel for
+#pragma omp parallel for if (R > 32768)
         for (std::int64_t r = 0; r < R; ++r) {
           const std::int32_t p = kept_rows_[r];
           double c, rw;
@@ -390,7 +390,7 @@ class FastModel final : public ForwardModel {
     for (size_t g = 0; g < G; ++g)
       for (size_t j = 0; j < L; ++j) blurred[g * L + j] = blur(layer_mat(x, j), kernels_[g * L + j], false);
     const std::int64_t R = rows_per_view();
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (rows() > 32768)
     for (int v = 0; v < num_views(); ++v) {
       float* yv = y + view_offset(v);
       std::fill(yv, yv + R, 0.f);
@@ -414,7 +414,7 @@ class FastModel final : public ForwardModel {
       }
     // Views of one group splat into the same image: parallel over (group, layer) targets, each
     // thread walking that target's views, so no two threads write one image.
-#pragma omp parallel for schedule(dynamic)
+#pragma omp parallel for schedule(dynamic) if (rows() > 32768)
     for (std::int64_t t = 0; t < static_cast<std::int64_t>(G * L); ++t) {
       const size_t g = static_cast<size_t>(t) / L, j = static_cast<size_t>(t) % L;
       float* img = acc[t].ptr<float>();

@@ -59,7 +59,7 @@ void render_scene_pixels(const Scene& scene, std::pair<double, double> default_f
     for (size_t k = 0; k < P; ++k)
       maps[s * P + k] = make_plane_map(view, view.samples[s], retina, planes[k].depth_d, planes[k].sampling);
   const float sw = 1.f / static_cast<float>(S);
-#pragma omp parallel for schedule(dynamic, 256)
+#pragma omp parallel for schedule(dynamic, 256) if (n * S > 65536)
   for (std::int64_t i = 0; i < static_cast<std::int64_t>(n); ++i) {
     const double cr = pixels[i] % retina.width, rr = pixels[i] / retina.width;
     float acc[3] = {0, 0, 0};

@@ -338,7 +338,7 @@ namespace {
 
 double weighted_rms(const std::vector<float>& r, const std::vector<float>& w, double wt) {
   double acc = 0;
-#pragma omp parallel for reduction(+ : acc)
+#pragma omp parallel for reduction(+ : acc) if (r.size() > 32768)
   for (std::int64_t i = 0; i < static_cast<std::int64_t>(r.size()); ++i) acc += static_cast<double>(w[i]) * r[i] * r[i];
   return std::sqrt(acc / wt);
 }
@@ -425,16 +425,16 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     // residual(z): res = b - P z, returns the weighted RMS.
     auto residual = [&](const std::vector<float>& z) {
       P.apply(z.data(), px.data());
-#pragma omp parallel for
+#pragma omp parallel for if (rows > 32768)
       for (std::int64_t i = 0; i < rows; ++i) res[i] = b[i] - px[i];
       return weighted_rms(res, wr, im.weight_total);
     };
     // grad = D P^T W M res: SART's correction direction.
     auto correction = [&]() {
-#pragma omp parallel for
+#pragma omp parallel for if (rows > 32768)
       for (std::int64_t i = 0; i < rows; ++i) res[i] *= wr[i] * irs[i];
       P.adjoint(res.data(), grad.data());
-#pragma omp parallel for
+#pragma omp parallel for if (cols > 32768)
       for (std::int64_t i = 0; i < cols; ++i) grad[i] *= ics[i];
     };
     std::vector<double> history;
@@ -449,7 +449,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
           break;
         }
         correction();
-#pragma omp parallel for
+#pragma omp parallel for if (cols > 32768)
         for (std::int64_t i = 0; i < cols; ++i) x[i] = std::clamp(x[i] + lambda * grad[i], 0.f, 1.f);
         const double next = residual(x);
         history.push_back(next);
@@ -475,7 +475,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
         if (it > 0) residual(extr);  // the extrapolated point's residual (x's is known at it = 0)
         correction();
         double restart_dot = 0;
-#pragma omp parallel for reduction(+ : restart_dot)
+#pragma omp parallel for reduction(+ : restart_dot) if (cols > 32768)
         for (std::int64_t i = 0; i < cols; ++i) {
           const float xn = std::clamp(extr[i] + lambda * grad[i], 0.f, 1.f);
           x[i] = xn;
@@ -484,7 +484,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
         double tn = (1 + std::sqrt(1 + 4 * t * t)) / 2;
         if (restart_dot > 0) tn = 1, t = 1;
         const float beta = static_cast<float>((t - 1) / tn);
-#pragma omp parallel for
+#pragma omp parallel for if (cols > 32768)
         for (std::int64_t i = 0; i < cols; ++i) {
           extr[i] = std::clamp(x[i] + beta * (x[i] - prev[i]), 0.f, 1.f);
           prev[i] = x[i];

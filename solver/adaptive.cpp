@@ -1,0 +1,290 @@
+#include "solver/adaptive.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include <opencv2/core.hpp>
+
+namespace fro::solver {
+namespace {
+
+struct PlaneProbe {
+  const ScenePlane* plane;
+  optics::ImageSampling sampling;
+};
+
+// Planes front to back (nearest = largest diopter first), with their tangent sampling.
+std::vector<PlaneProbe> planes_front_to_back(const Scene& scene, const optics::LayerStack& stack) {
+  const auto& rig = stack.layers.front().sampling;
+  std::vector<PlaneProbe> out;
+  for (const ScenePlane& p : scene.planes) {
+    const auto fov = p.fov_deg.value_or(std::make_pair(rig.fov_x_deg, rig.fov_y_deg));
+    out.push_back({&p, {p.color.cols, p.color.rows, fov.first, fov.second}});
+  }
+  std::stable_sort(out.begin(), out.end(), [](const PlaneProbe& a, const PlaneProbe& b) { return a.plane->depth_d > b.plane->depth_d; });
+  return out;
+}
+
+// One probe direction's front-to-back composite: visible weight per plane, and the content level
+// (alpha-weighted brightest channel) reaching the eye.
+struct ProbeHit {
+  std::vector<double> visible;  // per plane of planes_front_to_back
+  double level = 0;
+};
+ProbeHit probe(const std::vector<PlaneProbe>& planes, double u, double v) {
+  ProbeHit h;
+  h.visible.assign(planes.size(), 0.0);
+  double remaining = 1.0;
+  for (size_t i = 0; i < planes.size() && remaining > 0; ++i) {
+    const PlaneProbe& pp = planes[i];
+    const double c = std::floor(pp.sampling.col_of_u(u) + 0.5), r = std::floor(pp.sampling.row_of_v(v) + 0.5);
+    if (c < 0 || r < 0 || c >= pp.sampling.width || r >= pp.sampling.height) continue;
+    const int ci = static_cast<int>(c), ri = static_cast<int>(r);
+    const double a = pp.plane->alpha.empty() ? 1.0 : pp.plane->alpha.at<float>(ri, ci);
+    if (a <= 0) continue;
+    const float* px = pp.plane->color.ptr<float>(ri) + static_cast<size_t>(ci) * pp.plane->color.channels();
+    double brightest = 0;
+    for (int ch = 0; ch < pp.plane->color.channels(); ++ch) brightest = std::max(brightest, static_cast<double>(px[ch]));
+    const double vis = remaining * a;
+    h.visible[i] += vis;
+    h.level += vis * brightest;
+    remaining -= vis;
+  }
+  return h;
+}
+
+std::int64_t weighted_row_count(const ProblemSpec& spec) {
+  const std::vector<float> w = retinal_weights(spec.retina, spec.weights, spec.weight_params);
+  return std::count_if(w.begin(), w.end(), [](float x) { return x > 0; });
+}
+
+}  // namespace
+
+Status validate(const AdaptiveOptions& o) {
+  if (!(o.min_depth_fraction >= 0 && o.min_depth_fraction < 1)) return InvalidArgument("adaptive: min_depth_fraction must lie in [0, 1)");
+  if (!(o.samples_per_blur_px > 0 && std::isfinite(o.samples_per_blur_px))) return InvalidArgument("adaptive: samples_per_blur_px must be > 0");
+  if (!(o.empty_level >= 0 && o.empty_level < 1)) return InvalidArgument("adaptive: empty_level must lie in [0, 1)");
+  if (!(o.empty_margin_deg >= 0 && std::isfinite(o.empty_margin_deg))) return InvalidArgument("adaptive: empty_margin_deg must be >= 0");
+  if (o.probe_width < 2 || o.probe_height < 2 || o.probe_width > 4096 || o.probe_height > 4096)
+    return InvalidArgument("adaptive: probe_width and probe_height must lie in [2, 4096]");
+  return Status::Ok();
+}
+
+DepthHistogram visible_depth_histogram(const Scene& scene, const optics::LayerStack& stack, const AdaptiveOptions& o) {
+  const auto planes = planes_front_to_back(scene, stack);
+  const auto& rig = stack.layers.front().sampling;
+  const optics::ImageSampling grid{o.probe_width, o.probe_height, rig.fov_x_deg, rig.fov_y_deg};
+  std::vector<double> per_plane(planes.size(), 0.0);
+  double covered = 0;
+  for (int r = 0; r < grid.height; ++r)
+    for (int c = 0; c < grid.width; ++c) {
+      const ProbeHit h = probe(planes, grid.u_of_col(c), grid.v_of_row(r));
+      double any = 0;
+      for (size_t i = 0; i < planes.size(); ++i) per_plane[i] += h.visible[i], any += h.visible[i];
+      covered += any;
+    }
+  const double n = static_cast<double>(grid.pixel_count());
+  DepthHistogram out;
+  // Merge planes of equal depth, ascending.
+  std::vector<std::pair<double, double>> bins;
+  for (size_t i = 0; i < planes.size(); ++i) bins.push_back({planes[i].plane->depth_d, per_plane[i] / n});
+  std::sort(bins.begin(), bins.end());
+  for (const auto& [d, f] : bins) {
+    if (!out.depth_d.empty() && out.depth_d.back() == d) out.fraction.back() += f;
+    else out.depth_d.push_back(d), out.fraction.push_back(f);
+  }
+  out.covered = covered / n;
+  return out;
+}
+
+double blur_radius_layer_px(const optics::ViewerModel& eye, const optics::Layer& layer, double focus_d) {
+  // Angular radius rho |d - f| (radians, small-angle) over the layer's mean pitch in tangent units.
+  const double pitch = layer.sampling.tangent_span_x() / layer.sampling.width;
+  return eye.pupil_radius_m * std::abs(layer.depth_d - focus_d) / pitch;
+}
+
+int pupil_samples_for_blur(double blur_radius_px, double samples_per_blur_px, int max_samples) {
+  const int n = static_cast<int>(std::ceil(samples_per_blur_px * 2.0 * blur_radius_px - 1e-9));
+  return std::clamp(n, 1, std::max(1, max_samples));
+}
+
+nlohmann::json AdaptivePlan::to_json() const {
+  nlohmann::json gz = nlohmann::json::array(), cg = nlohmann::json::array();
+  for (const auto& g : gazes) gz.push_back({g.theta_x_deg, g.theta_y_deg});
+  for (const auto& g : candidate_gazes) cg.push_back({g.theta_x_deg, g.theta_y_deg});
+  return {{"depth_histogram", {{"depth_d", histogram.depth_d}, {"fraction", histogram.fraction}, {"covered", histogram.covered}}},
+          {"candidate_focal_d", candidate_focal_d},
+          {"focal_content_fraction", focal_content_fraction},
+          {"focal_depths_d", focal_depths_d},
+          {"samples_needed_per_focus_and_layer", samples_needed},
+          {"pupil_samples", pupil_samples},
+          {"candidate_gazes_deg", cg},
+          {"gazes_deg", gz},
+          {"channels", channels},
+          {"full_rows", full_rows},
+          {"rows", rows},
+          {"work_ratio", work_ratio},
+          {"limits", limits}};
+}
+
+Result<AdaptivePlan> plan_adaptive(const Scene& scene, const ProblemSpec& spec, const SolveOptions& options,
+                                   const AdaptiveOptions& o) {
+  FRO_RETURN_IF_ERROR(validate(scene));
+  FRO_RETURN_IF_ERROR(validate(spec));
+  FRO_RETURN_IF_ERROR(validate(options));
+  FRO_RETURN_IF_ERROR(validate(o));
+  AdaptivePlan plan;
+  plan.spec = spec;
+  plan.options = options;
+  plan.channels = scene.channels();
+  plan.histogram = visible_depth_histogram(scene, spec.stack, o);
+  plan.candidate_focal_d = resolve_focal_depths(spec, &scene);
+  std::vector<double> cand = plan.candidate_focal_d;
+  std::sort(cand.begin(), cand.end());
+  plan.candidate_focal_d = cand;
+
+  // Focal depths: the histogram's mass in each candidate's cell (half way to its neighbours).
+  for (size_t a = 0; a < cand.size(); ++a) {
+    const double lo = a == 0 ? -1e9 : 0.5 * (cand[a - 1] + cand[a]);
+    const double hi = a + 1 == cand.size() ? 1e9 : 0.5 * (cand[a] + cand[a + 1]);
+    double f = 0;
+    for (size_t i = 0; i < plan.histogram.depth_d.size(); ++i) {
+      const double d = plan.histogram.depth_d[i];
+      if (d >= lo && (d < hi || (a + 1 == cand.size() && d <= hi))) f += plan.histogram.fraction[i];
+    }
+    plan.focal_content_fraction.push_back(plan.histogram.covered > 0 ? f / plan.histogram.covered : 0.0);
+  }
+  for (size_t a = 0; a < cand.size(); ++a)
+    if (!o.select_focal_depths || plan.focal_content_fraction[a] >= o.min_depth_fraction) plan.focal_depths_d.push_back(cand[a]);
+  if (plan.focal_depths_d.empty()) {  // an empty scene: keep the candidate with the most content (or the middle)
+    const auto it = std::max_element(plan.focal_content_fraction.begin(), plan.focal_content_fraction.end());
+    plan.focal_depths_d.push_back(cand[static_cast<size_t>(it - plan.focal_content_fraction.begin())]);
+  }
+  plan.spec.focal_depths_d = plan.focal_depths_d;
+
+  // Pupil samples from the blur radius, per kept focus and layer.
+  int needed_max = 1;
+  double max_blur_rad = 0;
+  for (double f : plan.focal_depths_d) {
+    std::vector<int> row;
+    for (const optics::Layer& layer : spec.stack.layers) {
+      const int n = pupil_samples_for_blur(blur_radius_layer_px(spec.eye, layer, f), o.samples_per_blur_px, spec.pupil_samples);
+      row.push_back(n);
+      needed_max = std::max(needed_max, n);
+      max_blur_rad = std::max(max_blur_rad, spec.eye.pupil_radius_m * std::abs(layer.depth_d - f));
+    }
+    plan.samples_needed.push_back(row);
+  }
+  plan.pupil_samples = o.select_pupil_samples ? needed_max : spec.pupil_samples;
+  plan.spec.pupil_samples = plan.pupil_samples;
+  bool per_view_differs = false;
+  for (const auto& row : plan.samples_needed)
+    for (int n : row) per_view_differs = per_view_differs || n != needed_max;
+  if (o.select_pupil_samples && per_view_differs)
+    plan.limits.push_back("pupil samples: the API takes one count per problem (ProblemSpec::pupil_samples), so the largest need (" +
+                          std::to_string(needed_max) +
+                          ") is used for every focus and layer; per-focus counts need ProblemSpec to carry samples per focal depth "
+                          "(View::samples already can), per-layer counts need the models to take samples per (view, layer)");
+
+  // Empty views: with step weights, a gaze whose fovea sees nothing is skipped.
+  plan.candidate_gazes = spec.gazes;
+  const bool step = spec.weights == WeightKind::kStep && options.method == Method::kFro;
+  if (o.skip_empty_views && step) {
+    const auto planes = planes_front_to_back(scene, spec.stack);
+    const auto& rig = spec.stack.layers.front().sampling;
+    const optics::ImageSampling grid{o.probe_width, o.probe_height, rig.fov_x_deg, rig.fov_y_deg};
+    const double reach = spec.weight_params.fovea_half_angle_deg + o.empty_margin_deg + optics::rad_to_deg(max_blur_rad);
+    std::vector<Eigen::Vector3d> content;
+    for (int r = 0; r < grid.height; ++r)
+      for (int c = 0; c < grid.width; ++c) {
+        const double u = grid.u_of_col(c), v = grid.v_of_row(r);
+        if (probe(planes, u, v).level > o.empty_level) content.push_back(Eigen::Vector3d(u, v, 1.0).normalized());
+      }
+    for (const optics::Gaze& g : spec.gazes) {
+      const Eigen::Vector3d axis = optics::gaze_rotation(g).col(2);
+      const double cos_reach = std::cos(optics::deg_to_rad(reach));
+      const bool sees = std::any_of(content.begin(), content.end(), [&](const Eigen::Vector3d& d) { return d.dot(axis) >= cos_reach; });
+      if (sees) plan.gazes.push_back(g);
+    }
+    if (plan.gazes.empty()) plan.gazes.push_back(spec.gazes[spec.gazes.size() / 2]);
+  } else {
+    plan.gazes = spec.gazes;
+  }
+  plan.spec.gazes = plan.gazes;
+  if (plan.histogram.covered < 0.999)
+    plan.limits.push_back("empty tiles: only whole views whose fovea is empty are skipped; skipping empty tiles inside a view needs "
+                          "per-view kept rows in ModelSetup (kept_rows is shared by every view) and a target mask in Solver::solve");
+  if (spec.weights == WeightKind::kAcuity)
+    plan.limits.push_back("rows: acuity weights keep every row; dropping rows below a weight needs WeightParams::min_weight (rows with "
+                          "w < min_weight dropped like the step model's zeros)");
+
+  plan.full_rows = weighted_row_count(spec) * static_cast<std::int64_t>(plan.candidate_focal_d.size() * spec.gazes.size());
+  plan.rows = weighted_row_count(plan.spec) * static_cast<std::int64_t>(plan.focal_depths_d.size() * plan.gazes.size());
+  const double full_samples = static_cast<double>(optics::pupil_samples(spec.eye.pupil_radius_m, spec.pupil_samples).size());
+  const double samples = static_cast<double>(optics::pupil_samples(spec.eye.pupil_radius_m, plan.pupil_samples).size());
+  plan.work_ratio = plan.full_rows > 0 ? (static_cast<double>(plan.rows) * samples) / (static_cast<double>(plan.full_rows) * full_samples) : 1.0;
+  return plan;
+}
+
+Result<SolveResult> solve_adaptive(const Scene& scene, const ProblemSpec& spec, const SolveOptions& options,
+                                   const AdaptiveOptions& adaptive, AdaptivePlan* plan_out) {
+  FRO_ASSIGN_OR_RETURN(AdaptivePlan plan, plan_adaptive(scene, spec, options, adaptive));
+  FRO_ASSIGN_OR_RETURN(SolveResult r, solve(scene, plan.spec, plan.options));
+  if (plan_out) *plan_out = std::move(plan);
+  return r;
+}
+
+double scene_changed_fraction(const Scene& a, const Scene& b) {
+  if (a.planes.size() != b.planes.size()) return 1.0;
+  double worst = 0;
+  for (size_t i = 0; i < a.planes.size(); ++i) {
+    const ScenePlane& p = a.planes[i];
+    const ScenePlane& q = b.planes[i];
+    if (p.depth_d != q.depth_d || p.fov_deg != q.fov_deg || p.color.size() != q.color.size() || p.color.type() != q.color.type() ||
+        p.alpha.empty() != q.alpha.empty())
+      return 1.0;
+    const int ch = p.color.channels();
+    std::int64_t count = 0;
+    for (int r = 0; r < p.color.rows; ++r) {
+      const float* pc = p.color.ptr<float>(r);
+      const float* qc = q.color.ptr<float>(r);
+      const float* pa = p.alpha.empty() ? nullptr : p.alpha.ptr<float>(r);
+      const float* qa = q.alpha.empty() ? nullptr : q.alpha.ptr<float>(r);
+      for (int c = 0; c < p.color.cols; ++c) {
+        bool differs = pa && pa[c] != qa[c];
+        for (int k = 0; k < ch && !differs; ++k) differs = pc[c * ch + k] != qc[c * ch + k];
+        count += differs ? 1 : 0;
+      }
+    }
+    worst = std::max(worst, static_cast<double>(count) / static_cast<double>(p.color.total()));
+  }
+  return worst;
+}
+
+Result<std::unique_ptr<AdaptiveStream>> AdaptiveStream::create(const ProblemSpec& spec, const SolveOptions& options) {
+  FRO_ASSIGN_OR_RETURN(auto solver, Solver::create(spec, options));
+  std::unique_ptr<AdaptiveStream> s(new AdaptiveStream());
+  s->solver_ = std::move(solver);
+  return s;
+}
+
+Result<AdaptiveStream::Frame> AdaptiveStream::next(const Scene& scene) {
+  Frame f;
+  if (previous_scene_) {
+    f.changed_fraction = scene_changed_fraction(*previous_scene_, scene);
+    if (f.changed_fraction == 0) {
+      f.layers = previous_layers_;
+      f.reused = true;
+      return f;
+    }
+  }
+  FRO_ASSIGN_OR_RETURN(SolveResult r, solver_->solve(scene, previous_layers_.empty() ? nullptr : &previous_layers_));
+  previous_layers_ = r.layers;
+  previous_scene_ = scene;
+  f.layers = std::move(r.layers);
+  f.summary = std::move(r.summary);
+  return f;
+}
+
+}  // namespace fro::solver

@@ -1,0 +1,117 @@
+// --adaptive: derive the problem from the scene, so that nothing is modelled that the scene does not
+// need, and say what was chosen (issue 4, "Model only what a scene requires").
+//
+//   focal depths   only where the scene has content: the visible-depth histogram (seen from the
+//                  resting pupil, front to back) keeps a candidate focal depth when enough of the
+//                  scene lies in its cell (the candidates are the full problem's focal set)
+//   pupil samples  per layer and focus from the blur radius rho |d_j - f| in layer pixels, so that
+//                  neighbouring samples land about one layer pixel apart
+//   rows           only rows that carry weight (step weights drop the rest already)
+//   empty views    a gaze whose fovea (step weights) sees no content at any focus is skipped: its
+//                  rows would only ask for black where the start is already black
+//   channels       one for a grey scene
+//   streaming      an unchanged frame is not solved again (AdaptiveStream)
+//
+// What the solver's API cannot express yet is reported in `AdaptivePlan::limits`, with the hook it
+// needs (per-view pupil samples, a minimum row weight, per-view kept rows for tile skipping).
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "core/status.h"
+#include "solver/problem.h"
+#include "solver/scene.h"
+#include "solver/solve.h"
+
+namespace fro::solver {
+
+struct AdaptiveOptions {
+  bool select_focal_depths = true;
+  bool select_pupil_samples = true;
+  bool skip_empty_views = true;
+  // A focal depth is kept when at least this fraction of the visible scene lies in its cell.
+  double min_depth_fraction = 0.02;
+  // Pupil samples per side N >= samples_per_blur_px * (blur diameter in layer pixels), at least 1.
+  double samples_per_blur_px = 1.0;
+  // Content below this (linear light, alpha-weighted) counts as empty.
+  double empty_level = 1e-3;
+  // Extra angle around the fovea when deciding that a view is empty (pupil swim, blur), degrees.
+  double empty_margin_deg = 1.5;
+  // Directions sampled over the rig's field for the histogram and the emptiness test.
+  int probe_width = 190, probe_height = 95;
+};
+Status validate(const AdaptiveOptions& o);
+
+// The visible scene seen from the resting pupil: fraction of the field's directions whose front-most
+// content lies at each plane depth (alpha composited front to back; what shows through is counted
+// behind). Depths ascending; fractions sum to the covered part of the field (<= 1).
+struct DepthHistogram {
+  std::vector<double> depth_d;
+  std::vector<double> fraction;
+  double covered = 0;  // fraction of directions with any content
+};
+DepthHistogram visible_depth_histogram(const Scene& scene, const optics::LayerStack& stack, const AdaptiveOptions& o = {});
+
+// The blur radius on layer `layer` of an eye focused at focus_d, in that layer's pixels.
+double blur_radius_layer_px(const optics::ViewerModel& eye, const optics::Layer& layer, double focus_d);
+// Pupil samples per side that sample that blur at about one layer pixel (clamped to [1, max_samples]).
+int pupil_samples_for_blur(double blur_radius_px, double samples_per_blur_px, int max_samples);
+
+struct AdaptivePlan {
+  ProblemSpec spec;       // the derived problem (focal depths resolved, gazes, pupil samples)
+  SolveOptions options;   // unchanged today; the place for future per-scene solver choices
+  // What was chosen, and from what.
+  DepthHistogram histogram;
+  std::vector<double> candidate_focal_d, focal_content_fraction;  // per candidate
+  std::vector<double> focal_depths_d;                              // kept
+  // Needed pupil samples per side, [kept focus][layer], from the blur radius.
+  std::vector<std::vector<int>> samples_needed;
+  int pupil_samples = 0;  // what the problem uses: the API takes one count, so the largest need
+  std::vector<optics::Gaze> candidate_gazes, gazes;
+  int channels = 3;
+  std::int64_t full_rows = 0, rows = 0;  // weighted rows of the full and the derived problem
+  // Work relative to the full problem (rows x pupil samples), a model-independent estimate.
+  double work_ratio = 1;
+  std::vector<std::string> limits;  // what could not be modelled away, and the solver hook it needs
+
+  nlohmann::json to_json() const;
+};
+
+Result<AdaptivePlan> plan_adaptive(const Scene& scene, const ProblemSpec& spec, const SolveOptions& options,
+                                   const AdaptiveOptions& adaptive = {});
+
+// plan_adaptive, then solve the derived problem. `plan` (optional) receives the plan.
+Result<SolveResult> solve_adaptive(const Scene& scene, const ProblemSpec& spec, const SolveOptions& options,
+                                   const AdaptiveOptions& adaptive = {}, AdaptivePlan* plan = nullptr);
+
+// Streaming: frames of one geometry. A frame whose scene equals the previous one (same planes, same
+// pixels) is not solved again; any other frame is solved warm-started from the previous layers.
+class AdaptiveStream {
+ public:
+  static Result<std::unique_ptr<AdaptiveStream>> create(const ProblemSpec& spec, const SolveOptions& options);
+  struct Frame {
+    std::vector<cv::Mat> layers;
+    bool reused = false;           // unchanged: the previous layers, no solve
+    double changed_fraction = 1;   // of the scene's pixels (max over planes)
+    SolveSummary summary;          // of the solve (empty when reused)
+  };
+  Result<Frame> next(const Scene& scene);
+
+ private:
+  AdaptiveStream() = default;
+  std::unique_ptr<Solver> solver_;
+  std::optional<Scene> previous_scene_;
+  std::vector<cv::Mat> previous_layers_;
+};
+
+// Fraction of pixels that differ between two scenes of the same structure (1 when the structure
+// differs: plane count, sizes or depths).
+double scene_changed_fraction(const Scene& a, const Scene& b);
+
+}  // namespace fro::solver

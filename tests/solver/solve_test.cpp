@@ -1,0 +1,244 @@
+// Solvers, methods and the stability-at-the-extremes list of issue 3.
+#include <gtest/gtest.h>
+
+#include "solver/metrics.h"
+#include "solver/render.h"
+#include "solver/solve.h"
+#include "test_util.h"
+
+namespace fro::solver {
+namespace {
+
+using testing::plane_scene;
+using testing::small_spec;
+
+SolveOptions quick(int iters = 10) {
+  SolveOptions o;
+  o.iterations = iters;
+  return o;
+}
+
+bool in_unit_range(const std::vector<cv::Mat>& layers) {
+  for (const auto& l : layers) {
+    double lo, hi;
+    cv::minMaxLoc(l.reshape(1), &lo, &hi);
+    if (!(lo >= 0 && hi <= 1)) return false;
+  }
+  return true;
+}
+
+TEST(SolveTest, SartLowersTheResidualMonotonicallyFromAZeroStart) {
+  SolveOptions o = quick(15);
+  o.start = StartKind::kZero;
+  auto r = solve(plane_scene(), small_spec(), o);
+  ASSERT_TRUE(r.ok()) << r.status().to_string();
+  const auto& h = r->summary.residual_history;
+  ASSERT_EQ(h.size(), 16u);
+  EXPECT_LT(h.back(), 0.5 * h.front());
+  for (size_t i = 1; i < h.size(); ++i) EXPECT_LE(h[i], h[i - 1] * (1 + 1e-6)) << i;
+  EXPECT_TRUE(in_unit_range(r->layers));
+  EXPECT_EQ(r->summary.termination, Termination::kIterationLimit);
+  EXPECT_EQ(r->layers.size(), 2u);
+  EXPECT_EQ(r->layers[0].type(), CV_32FC1);
+}
+
+TEST(SolveTest, FistaReachesALowerResidualThanSartInTheSameIterations) {
+  SolveOptions s = quick(30), f = quick(30);
+  s.start = f.start = StartKind::kZero;
+  f.solver = SolverKind::kFista;
+  auto rs = solve(plane_scene(), small_spec(), s), rf = solve(plane_scene(), small_spec(), f);
+  ASSERT_TRUE(rs.ok() && rf.ok());
+  EXPECT_LT(rf->summary.residual_history.back(), rs->summary.residual_history.back());
+  EXPECT_TRUE(in_unit_range(rf->layers));
+}
+
+TEST(SolveTest, FastModelSolvesToo) {
+  SolveOptions o = quick(10);
+  o.model = ModelKind::kFast;
+  o.start = StartKind::kZero;
+  auto r = solve(plane_scene(), small_spec(), o);
+  ASSERT_TRUE(r.ok());
+  EXPECT_LT(r->summary.residual_history.back(), r->summary.residual_history.front());
+}
+
+TEST(SolveTest, BlendPutsAPlaneAtALayerDepthOnThatLayerOnly) {
+  auto r = linear_blend(plane_scene(1.6), small_spec().stack);
+  ASSERT_TRUE(r.ok());
+  EXPECT_GT(cv::norm((*r)[0], cv::NORM_L1), 0);
+  EXPECT_EQ(cv::norm((*r)[1], cv::NORM_INF), 0);
+  // Halfway in diopters: an even split.
+  auto h = linear_blend(plane_scene(1.0), small_spec().stack);
+  ASSERT_TRUE(h.ok());
+  EXPECT_NEAR(cv::norm((*h)[0], cv::NORM_L1), cv::norm((*h)[1], cv::NORM_L1), 1e-3 * cv::norm((*h)[0], cv::NORM_L1));
+}
+
+TEST(SolveTest, ColourScenesSolvePerChannelAndGreyOnce) {
+  auto c = solve(plane_scene(1.0, 64, 32, 3), small_spec(), quick(3));
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->summary.channels, 3);
+  EXPECT_EQ(c->layers[0].type(), CV_32FC3);
+  auto g = solve(plane_scene(), small_spec(), quick(3));
+  ASSERT_TRUE(g.ok());
+  EXPECT_EQ(g->summary.channels, 1);
+}
+
+TEST(SolveTest, RoUsesOneGazeAndLfsPinholes) {
+  SolveOptions ro = quick(3);
+  ro.method = Method::kRo;
+  auto r = solve(plane_scene(), small_spec(), ro);
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->summary.views, 3);  // 3 focal depths x 1 gaze
+  SolveOptions lfs = quick(3);
+  lfs.method = Method::kLfs;
+  lfs.lfs_views_per_side = 3;
+  auto l = solve(plane_scene(), small_spec(), lfs);
+  ASSERT_TRUE(l.ok());
+  EXPECT_EQ(l->summary.views, 9);
+}
+
+TEST(SolveTest, WarmStartWithNoIterationsReturnsTheStart) {
+  auto first = solve(plane_scene(), small_spec(), quick(5));
+  ASSERT_TRUE(first.ok());
+  auto solver = Solver::create(small_spec(), quick(0));
+  ASSERT_TRUE(solver.ok());
+  auto again = (*solver)->solve(plane_scene(), &first->layers);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->summary.start, "warm");
+  EXPECT_EQ(cv::norm(again->layers[0], first->layers[0], cv::NORM_INF), 0);
+  // And a warm start continues from where the first solve ended.
+  auto more = Solver::create(small_spec(), quick(1));
+  auto cont = (*more)->solve(plane_scene(), &first->layers);
+  ASSERT_TRUE(cont.ok());
+  EXPECT_NEAR(cont->summary.residual_history.front(), first->summary.residual_history.back(), 1e-6);
+}
+
+TEST(SolveTest, CancelEndsTheSolveAsData) {
+  SolveOptions o = quick(50);
+  int calls = 0;
+  o.cancel = [&] { return ++calls > 3; };
+  auto r = solve(plane_scene(), small_spec(), o);
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->summary.termination, Termination::kCancelled);
+  EXPECT_EQ(r->summary.iterations, 3);
+}
+
+TEST(SolveTest, RefusesBadOptionsNamingTheField) {
+  SolveOptions o;
+  o.relaxation = 2.5;
+  auto r = solve(plane_scene(), small_spec(), o);
+  EXPECT_EQ(r.status().code(), ErrorCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("relaxation"), std::string::npos);
+  o = SolveOptions{};
+  o.start = StartKind::kWarm;
+  EXPECT_NE(solve(plane_scene(), small_spec(), o).status().message().find("warm"), std::string::npos);
+  ProblemSpec s = small_spec();
+  s.gazes = {{95, 0}};
+  EXPECT_EQ(solve(plane_scene(), s, quick()).status().code(), ErrorCode::kOutOfRange);
+}
+
+// --- Stability at the extremes -------------------------------------------------------------
+
+TEST(ExtremesTest, LayersAtTheSameDepthStayBoundedAndConverge) {
+  ProblemSpec s = small_spec(1.0, 1.0);  // singular: both layers see the same thing
+  SolveOptions o = quick(40);
+  o.start = StartKind::kZero;
+  for (SolverKind k : {SolverKind::kSart, SolverKind::kFista}) {
+    o.solver = k;
+    auto r = solve(plane_scene(1.0), s, o);
+    ASSERT_TRUE(r.ok()) << r.status().to_string();
+    EXPECT_TRUE(in_unit_range(r->layers));
+    const auto& h = r->summary.residual_history;
+    EXPECT_LT(h.back(), 0.2 * h.front()) << to_string(k);
+    EXPECT_TRUE(std::isfinite(h.back()));
+  }
+}
+
+TEST(ExtremesTest, FocusFarOutsideTheLayers) {
+  ProblemSpec s = small_spec();
+  s.focal_depths_d = {0.0, 20.0};  // infinity and 5 cm
+  auto r = solve(plane_scene(), s, quick(5));
+  ASSERT_TRUE(r.ok()) << r.status().to_string();
+  EXPECT_TRUE(in_unit_range(r->layers));
+  for (double h : r->summary.residual_history) EXPECT_TRUE(std::isfinite(h));
+}
+
+TEST(ExtremesTest, PinholePupil) {
+  ProblemSpec s = small_spec();
+  s.eye.pupil_radius_m = 0;
+  for (ModelKind m : {ModelKind::kExact, ModelKind::kFast}) {
+    SolveOptions o = quick(5);
+    o.model = m;
+    auto r = solve(plane_scene(), s, o);
+    ASSERT_TRUE(r.ok()) << r.status().to_string();
+    EXPECT_TRUE(in_unit_range(r->layers));
+  }
+  // A pinhole sees no defocus: the retinal image does not change with focus.
+  auto layers = linear_blend(plane_scene(), s.stack);
+  auto a = render_retina(*layers, s.stack, s.eye, {0, 0}, 0.4, s.retina, 5);
+  auto b = render_retina(*layers, s.stack, s.eye, {0, 0}, 1.6, s.retina, 5);
+  EXPECT_LT(cv::norm(*a, *b, cv::NORM_INF), 1e-6);
+}
+
+TEST(ExtremesTest, AllZeroAndAllOneTargets) {
+  for (float v : {0.f, 1.f}) {
+    Scene scene = Scene::single_plane(cv::Mat(32, 64, CV_32FC1, cv::Scalar(v)), 1.0);
+    SolveOptions o = quick(15);
+    o.start = StartKind::kHalf;
+    o.solver = SolverKind::kFista;
+    auto r = solve(scene, small_spec(), o);
+    ASSERT_TRUE(r.ok()) << r.status().to_string();
+    EXPECT_TRUE(in_unit_range(r->layers));
+    if (v == 0.f) {
+      EXPECT_LT(cv::norm(r->layers[0], cv::NORM_INF), 1e-4);  // driven to the lower bound
+    }
+    // All-one: the two layers must sum to one (centre pixel), however they share it.
+    if (v == 1.f) {
+      auto img = render_retina(r->layers, small_spec().stack, small_spec().eye, {0, 0}, 1.0, small_spec().retina, 3);
+      EXPECT_NEAR(img->at<float>(16, 32), 1.0f, 0.02f);
+    }
+  }
+}
+
+TEST(ExtremesTest, AllWeightsZeroIsAClearError) {
+  ProblemSpec s = small_spec();
+  s.weights = WeightKind::kStep;
+  s.retina = {2, 2, 38, 19};               // pixel centres 4.8 deg and more off-axis
+  s.weight_params.fovea_half_angle_deg = 1; // so no pixel lies in the fovea
+  auto r = solve(plane_scene(), s, quick());
+  EXPECT_EQ(r.status().code(), ErrorCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("weight zero"), std::string::npos) << r.status().message();
+}
+
+TEST(ExtremesTest, OnePixelImages) {
+  ProblemSpec s = small_spec();
+  s.stack = optics::LayerStack::with_depths({1.6, 0.4}, {1, 1, 38, 19});
+  s.retina = {1, 1, 38, 19};
+  Scene scene = Scene::single_plane(cv::Mat(1, 1, CV_32FC1, cv::Scalar(0.6)), 1.0);
+  for (ModelKind m : {ModelKind::kExact, ModelKind::kFast}) {
+    SolveOptions o = quick(50);
+    o.model = m;
+    o.start = StartKind::kZero;
+    auto r = solve(scene, s, o);
+    ASSERT_TRUE(r.ok()) << r.status().to_string();
+    const float sum = r->layers[0].at<float>(0, 0) + r->layers[1].at<float>(0, 0);
+    EXPECT_NEAR(sum, 0.6f, 0.02f) << to_string(m);
+  }
+}
+
+TEST(ExtremesTest, ImagesTooLargeForMemoryAreRefusedBeforeAllocation) {
+  ProblemSpec s = small_spec();
+  s.stack = optics::LayerStack::with_depths({1.6, 0.4}, {40000, 20000, 38, 19});
+  s.retina = {40000, 20000, 38, 19};
+  s.memory_budget_bytes = std::uint64_t{2} << 30;
+  auto r = solve(plane_scene(), s, quick());
+  EXPECT_EQ(r.status().code(), ErrorCode::kResourceExhausted);
+  EXPECT_NE(r.status().message().find("memory budget"), std::string::npos) << r.status().message();
+  auto c = Solver::create(s, quick());
+  EXPECT_EQ(c.status().code(), ErrorCode::kResourceExhausted);
+  // Beyond 32-bit indices: refused by validate() itself.
+  s.retina = {70000, 70000, 38, 19};
+  EXPECT_EQ(validate(s).code(), ErrorCode::kResourceExhausted);
+}
+
+}  // namespace
+}  // namespace fro::solver
