@@ -1,0 +1,158 @@
+// --adaptive: what it chooses to model for scenes whose answer is known.
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "solver/adaptive.h"
+#include "solver/baseline/bench_scenes.h"
+
+namespace fro::solver {
+namespace {
+
+using baseline::SceneGeometry;
+
+// Scenes at a quarter of the panel resolution: what is tested here does not depend on it.
+SceneGeometry small() { return SceneGeometry{176, 88, {38.0, 19.0}, false, 1}; }
+
+ProblemSpec paper_spec() {
+  ProblemSpec s;
+  s.focal_depths_d = {0.4, 0.55, 0.7, 0.85, 1.0};
+  return s;
+}
+
+TEST(Adaptive, HistogramOfOnePlaneIsOneFullBin) {
+  const Scene s = baseline::single_plane(small(), 0.7);
+  const DepthHistogram h = visible_depth_histogram(s, optics::LayerStack::paper_system2());
+  ASSERT_EQ(h.depth_d.size(), 1u);
+  EXPECT_DOUBLE_EQ(h.depth_d[0], 0.7);
+  EXPECT_NEAR(h.fraction[0], 1.0, 1e-9);
+  EXPECT_NEAR(h.covered, 1.0, 1e-9);
+}
+
+TEST(Adaptive, ObjectOnBlackCoversItsShareOfTheField) {
+  auto s = baseline::object_on_black(small(), 0.7, 0.10);
+  ASSERT_TRUE(s.ok()) << s.status().to_string();
+  const DepthHistogram h = visible_depth_histogram(*s, optics::LayerStack::paper_system2());
+  EXPECT_NEAR(h.covered, 0.10, 0.01);
+}
+
+TEST(Adaptive, FocalDepthsOnlyWhereTheSceneHasContent) {
+  auto plan = plan_adaptive(baseline::single_plane(small(), 0.7), paper_spec(), SolveOptions{});
+  ASSERT_TRUE(plan.ok()) << plan.status().to_string();
+  ASSERT_EQ(plan->focal_depths_d.size(), 1u);
+  EXPECT_DOUBLE_EQ(plan->focal_depths_d[0], 0.7);
+  EXPECT_EQ(plan->spec.focal_depths_d, plan->focal_depths_d);
+
+  // A near-and-far scene keeps the cells that hold its two planes, and no other.
+  SceneGeometry g = small();
+  Scene two = baseline::single_plane(g, 0.4);
+  auto near = baseline::object_on_black(g, 1.0, 0.3);
+  ASSERT_TRUE(near.ok());
+  two.planes.push_back(near->planes[0]);
+  auto plan2 = plan_adaptive(two, paper_spec(), SolveOptions{});
+  ASSERT_TRUE(plan2.ok()) << plan2.status().to_string();
+  EXPECT_EQ(plan2->focal_depths_d, (std::vector<double>{0.4, 1.0}));
+  EXPECT_NEAR(plan2->focal_content_fraction[4], 0.3, 0.02);  // the near disk covers 30 % of what is seen
+}
+
+TEST(Adaptive, PupilSamplesFollowTheBlurRadius) {
+  const optics::Layer layer{1.0, {700, 350, 38.0, 19.0}};
+  const optics::ViewerModel eye = optics::ViewerModel::paper_eye();
+  // 4 mm * 0.6 D = 2.4 mrad over a pitch of 2 tan(19 deg) / 700 = 0.984 mrad: 2.44 px.
+  const double b = blur_radius_layer_px(eye, layer, 0.4);
+  EXPECT_NEAR(b, 0.0024 / (2 * std::tan(optics::deg_to_rad(19.0)) / 700), 1e-9);
+  EXPECT_EQ(pupil_samples_for_blur(b, 1.0, 11), 5);
+  EXPECT_EQ(pupil_samples_for_blur(blur_radius_layer_px(eye, layer, 1.0), 1.0, 11), 1);  // in focus: a pinhole suffices
+  EXPECT_EQ(pupil_samples_for_blur(100.0, 1.0, 11), 11);                                 // never more than asked
+
+  auto plan = plan_adaptive(baseline::single_plane(small(), 0.7), paper_spec(), SolveOptions{});
+  ASSERT_TRUE(plan.ok());
+  // Focus 0.7 against layers at 1.0 and 0.4: 0.3 D of blur on both, 1.22 px, 3 samples per side.
+  ASSERT_EQ(plan->samples_needed.size(), 1u);
+  EXPECT_EQ(plan->samples_needed[0], (std::vector<int>{3, 3}));
+  EXPECT_EQ(plan->spec.pupil_samples, 3);
+  EXPECT_LT(plan->work_ratio, 0.1);
+}
+
+TEST(Adaptive, ViewsWhoseFoveaIsEmptyAreSkipped) {
+  auto s = baseline::object_on_black(small(), 0.7, 0.10);
+  ASSERT_TRUE(s.ok());
+  auto plan = plan_adaptive(*s, paper_spec(), SolveOptions{});
+  ASSERT_TRUE(plan.ok()) << plan.status().to_string();
+  // The disk has a radius of about 4.8 deg at the centre; a 4 deg fovea at 15 deg sees none of it.
+  std::vector<double> kept;
+  for (const auto& g : plan->gazes) kept.push_back(g.theta_x_deg);
+  EXPECT_EQ(kept, (std::vector<double>{-10, -5, 0, 5, 10}));
+  EXPECT_EQ(plan->candidate_gazes.size(), 7u);
+
+  // Uniform weights see the whole retina: nothing is skipped.
+  ProblemSpec uniform = paper_spec();
+  uniform.weights = WeightKind::kUniform;
+  auto plan_u = plan_adaptive(*s, uniform, SolveOptions{});
+  ASSERT_TRUE(plan_u.ok());
+  EXPECT_EQ(plan_u->gazes.size(), 7u);
+}
+
+TEST(Adaptive, GreySceneIsOneChannel) {
+  SceneGeometry g = small();
+  g.grey = true;
+  auto plan = plan_adaptive(baseline::single_plane(g, 0.7), paper_spec(), SolveOptions{});
+  ASSERT_TRUE(plan.ok());
+  EXPECT_EQ(plan->channels, 1);
+  auto colour = plan_adaptive(baseline::single_plane(small(), 0.7), paper_spec(), SolveOptions{});
+  ASSERT_TRUE(colour.ok());
+  EXPECT_EQ(colour->channels, 3);
+}
+
+TEST(Adaptive, ChangedFractionOfASequence) {
+  auto seq = baseline::small_change_sequence(small(), 0.7, 0.05, 3);
+  ASSERT_TRUE(seq.ok()) << seq.status().to_string();
+  const double f = scene_changed_fraction((*seq)[0], (*seq)[1]);
+  EXPECT_GT(f, 0.03);
+  EXPECT_LE(f, 0.051);
+  EXPECT_EQ(scene_changed_fraction((*seq)[1], (*seq)[1]), 0.0);
+  EXPECT_EQ(scene_changed_fraction((*seq)[1], baseline::single_plane(small(), 0.4)), 1.0);
+}
+
+TEST(Adaptive, StreamReusesAnUnchangedFrame) {
+  ProblemSpec spec;
+  spec.stack = optics::LayerStack::with_depths({1.0, 0.4}, {70, 36, 38.0, 19.0});
+  spec.retina = {120, 60, 38.0, 19.0};
+  spec.gazes = ProblemSpec::horizontal_gazes(-10, 10, 10);
+  spec.focal_depths_d = {0.4, 1.0};
+  spec.pupil_samples = 3;
+  spec.weight_params.fovea_half_angle_deg = 8.0;
+  SolveOptions o;
+  o.model = ModelKind::kFast;
+  o.iterations = 3;
+  auto stream = AdaptiveStream::create(spec, o);
+  ASSERT_TRUE(stream.ok()) << stream.status().to_string();
+  SceneGeometry g{70, 36, {38.0, 19.0}, true, 5};
+  auto seq = baseline::small_change_sequence(g, 0.7, 0.1, 2);
+  ASSERT_TRUE(seq.ok());
+  auto f0 = (*stream)->next((*seq)[0]);
+  ASSERT_TRUE(f0.ok()) << f0.status().to_string();
+  EXPECT_FALSE(f0->reused);
+  auto f1 = (*stream)->next((*seq)[0]);
+  ASSERT_TRUE(f1.ok());
+  EXPECT_TRUE(f1->reused);
+  EXPECT_EQ(f1->changed_fraction, 0.0);
+  auto f2 = (*stream)->next((*seq)[1]);
+  ASSERT_TRUE(f2.ok());
+  EXPECT_FALSE(f2->reused);
+  EXPECT_GT(f2->changed_fraction, 0.0);
+  EXPECT_EQ(f2->summary.start, "warm");
+}
+
+TEST(Adaptive, RejectsBadOptions) {
+  AdaptiveOptions o;
+  o.samples_per_blur_px = 0;
+  EXPECT_EQ(validate(o).code(), ErrorCode::kInvalidArgument);
+  EXPECT_NE(validate(o).message().find("samples_per_blur_px"), std::string::npos);
+  o = AdaptiveOptions{};
+  o.probe_width = 1;
+  EXPECT_FALSE(plan_adaptive(baseline::single_plane(small(), 0.7), paper_spec(), SolveOptions{}, o).ok());
+}
+
+}  // namespace
+}  // namespace fro::solver
