@@ -27,6 +27,7 @@ struct Session {
   std::thread::id owner;
   bool pending = false;  // an imshow waits for the event loop to paint it
   int next_id = 0;
+  int open_windows = 0;
 };
 Session& session() {
   static Session s;
@@ -64,6 +65,7 @@ class X11Panel final : public Panel {
   X11Panel(std::string window, cv::Rect rect) : window_(std::move(window)), rect_(rect) {}
   ~X11Panel() override {
     std::lock_guard lock(session().mutex);
+    --session().open_windows;
     try {
       cv::destroyWindow(window_);
       cv::waitKey(1);
@@ -177,7 +179,29 @@ Result<std::unique_ptr<Panel>> open_x11_panel(const X11PanelSpec& spec) {
   } catch (const cv::Exception& e) {
     return DeviceError("x11 panel: cannot create window '" + window + "' on display '" + display + "': " + e.what());
   }
+  ++s.open_windows;
   return std::unique_ptr<Panel>(new X11Panel(window, r));
+}
+
+Status pump_events(std::chrono::milliseconds duration) {
+  const auto end = std::chrono::steady_clock::now() + duration;
+  Session& s = session();
+  while (std::chrono::steady_clock::now() < end) {
+    {
+      std::lock_guard lock(s.mutex);
+      if (s.open_windows == 0) break;
+      FRO_RETURN_IF_ERROR(check_thread(s));
+      try {
+        cv::waitKey(10);
+      } catch (const cv::Exception& e) {
+        return DeviceError(std::string("x11 panels: event loop failed: ") + e.what());
+      }
+      s.pending = false;
+    }
+  }
+  const auto left = end - std::chrono::steady_clock::now();
+  if (left > std::chrono::milliseconds(0)) std::this_thread::sleep_for(left);
+  return Status::Ok();
 }
 
 Result<cv::Mat> capture_screen(const std::string& display) {

@@ -6,6 +6,7 @@
 // every x11 panel of a process names the same display and is used from the thread that opened it.
 #pragma once
 
+#include <chrono>
 #include <memory>
 #include <string>
 
@@ -26,6 +27,10 @@ Result<X11PanelSpec> parse_x11_uri(const std::string& rest);
 
 // Opens a panel (checks that the display answers and the rectangle fits on its screen first).
 Result<std::unique_ptr<Panel>> open_x11_panel(const X11PanelSpec& spec);
+
+// Keeps the x11 windows painted for `duration` (their event loop turns every 10 ms), e.g. while a
+// frame is held on the panels; sleeps when no x11 panel is open.
+Status pump_events(std::chrono::milliseconds duration);
 
 // A screenshot of the whole root window, taken the way a person at the bench would check the
 // panels: `xwd -root -silent` then /usr/bin/convert to PNG (full path: another convert may come
