@@ -14,7 +14,7 @@ nlohmann::json status_json(const Status& s) {
 
 // The commands each non-idle state still accepts (everything else is refused with the reason).
 bool allowed_in_any_state(const std::string& cmd) {
-  return cmd == "status" || cmd == "subscribe" || cmd == "cancel" || cmd == "shutdown";
+  return cmd == "status" || cmd == "subscribe" || cmd == "cancel" || cmd == "shutdown" || cmd == "sim_fault" || cmd == "sim_truth";
 }
 
 }  // namespace
@@ -220,6 +220,23 @@ nlohmann::json Controller::handle(Session& session, const Request& request) {
     if (state_.state() == State::kFault) return refuse(state_.check(cmd, {}));
     return start_job(session, request, State::kCalibrating, "stage_" + q->action,
                      [this, q = *q](JobContext& job) { return bench_->stage_motion(q, job); });
+  }
+  if (cmd == "sim_fault") {
+    Result<SimFaultRequest> q = parse_sim_fault(request);
+    if (!q.ok()) return refuse(q.status());
+    Result<nlohmann::json> r = bench_->sim_fault(*q);
+    if (!r.ok()) return refuse(r.status());
+    nlohmann::json reply = *r;
+    reply["class"] = "SIM_FAULT";
+    return reply;
+  }
+  if (cmd == "sim_truth") {
+    if (Status s = parse_no_fields(request); !s.ok()) return refuse(s);
+    Result<nlohmann::json> r = bench_->sim_truth();
+    if (!r.ok()) return refuse(r.status());
+    nlohmann::json reply = *r;
+    reply["class"] = "SIM_TRUTH";
+    return reply;
   }
   if (cmd == "stream_start") return handle_stream_start(session, request);
   if (cmd == "stream_stop") {

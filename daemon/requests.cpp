@@ -52,7 +52,7 @@ const std::vector<std::string>& event_topics() {
 const std::vector<std::string>& command_names() {
   static const std::vector<std::string> kNames{"status",          "load_scene", "solve",       "show",       "stream_start",
                                                "stream_stop",     "calibrate_axis", "axis_key", "calibrate_color", "sweep",
-                                               "stage",           "subscribe",  "cancel",      "shutdown"};
+                                               "stage",           "subscribe",  "cancel",      "sim_fault",  "sim_truth", "shutdown"};
   return kNames;
 }
 
@@ -97,6 +97,7 @@ Result<SolveRequest> parse_solve(const Request& r) {
   if (f.ok() && !q.model.empty()) check_choice(f, "model", q.model, {"exact", "fast"});
   q.iterations = f.integer_or("iters", 0, {0, 10000});
   q.out_dir = f.string_or("out_dir", "");
+  q.evaluate = f.boolean_or("evaluate", false);
   FRO_RETURN_IF_ERROR(f.finish());
   return q;
 }
@@ -200,6 +201,17 @@ Result<CancelRequest> parse_cancel(const Request& r) {
   FRO_REQUEST_FIELDS(r);
   CancelRequest q;
   q.job = static_cast<uint64_t>(f.integer_or("job", 0, {0, 2e9}));
+  FRO_RETURN_IF_ERROR(f.finish());
+  return q;
+}
+
+Result<SimFaultRequest> parse_sim_fault(const Request& r) {
+  FRO_REQUEST_FIELDS(r);
+  SimFaultRequest q;
+  q.device = f.string("device");
+  if (f.ok()) check_choice(f, "device", q.device, {"camera", "stage"});
+  q.action = f.string("action");
+  if (f.ok()) check_choice(f, "action", q.action, {"unplug", "replug"});
   FRO_RETURN_IF_ERROR(f.finish());
   return q;
 }

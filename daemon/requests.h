@@ -25,6 +25,7 @@ struct SolveRequest {
   std::string model;            // exact | fast; empty: the preset's
   int iterations = 0;           // 0: the preset's
   std::string out_dir;          // optional: also write the layer images here
+  bool evaluate = false;        // also measure the layers (metrics per gaze, contrast curves)
 };
 
 struct ShowRequest {
@@ -73,6 +74,12 @@ struct SubscribeRequest {
   bool enable = true;
 };
 
+// Simulated rigs only: pull or plug back a device's cable (tests, demonstrations of the fault state).
+struct SimFaultRequest {
+  std::string device;  // camera | stage
+  std::string action;  // unplug | replug
+};
+
 struct CancelRequest {
   uint64_t job = 0;  // 0: whatever runs
 };
@@ -91,6 +98,7 @@ Result<SweepRequest> parse_sweep(const Request& r);
 Result<StageRequest> parse_stage(const Request& r);
 Result<SubscribeRequest> parse_subscribe(const Request& r);
 Result<CancelRequest> parse_cancel(const Request& r);
+Result<SimFaultRequest> parse_sim_fault(const Request& r);
 // Requests with no fields but cmd and id (status, stream_stop, ...): refuses any other key.
 Status parse_no_fields(const Request& r);
 

@@ -49,6 +49,14 @@ class Workbench {
   virtual Result<StreamSetup> stream(const StreamStartRequest& request) = 0;
   // Called once a stream has ended, with its statistics (the workbench may keep them for reports).
   virtual void stream_ended(const StreamStats& stats) { (void)stats; }
+  // Simulated rigs only: the simulator's hidden truth, for reports that show it beside an estimate
+  // (the daemon's own code never reads it).
+  virtual Result<nlohmann::json> sim_truth() { return Unsupported("sim_truth: this rig is not simulated"); }
+  // Simulated rigs only: pulls or plugs back a device's cable.
+  virtual Result<nlohmann::json> sim_fault(const SimFaultRequest& request) {
+    (void)request;
+    return Unsupported("sim_fault: this rig is not simulated");
+  }
 };
 
 // True for the codes that mean hardware went away or broke: the daemon enters its fault state.

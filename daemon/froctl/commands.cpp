@@ -6,6 +6,7 @@
 #include "daemon/froctl/froctl.h"
 #include "tools/cli/command.h"
 #include "tools/cli/parse.h"
+#include "core/json_fields.h"
 
 namespace fro::froctl {
 namespace {
@@ -74,6 +75,7 @@ class SolveCommand final : public cli::Command {
     o.option("--model", &model_, "exact | fast (default: the preset's)");
     o.option("--iters", &iters_, "Iterations (0: the preset's)");
     o.option("--out", &out_, "Also write the layer images into this folder");
+    o.flag("--evaluate", &evaluate_, "Also measure the layers: metrics per gaze, contrast curves");
   }
   int run(const cli::Context& ctx) override {
     nlohmann::json body = {{"cmd", "solve"}, {"method", method_}};
@@ -82,12 +84,14 @@ class SolveCommand final : public cli::Command {
     if (!model_.empty()) body["model"] = model_;
     if (iters_) body["iters"] = iters_;
     if (!out_.empty()) body["out_dir"] = out_;
+    if (evaluate_) body["evaluate"] = true;
     return print_job(ctx, name(), "SOLVE", run_job(ctx, body));
   }
 
  private:
   std::string method_ = "fro", weights_, preset_, model_, out_;
   int iters_ = 0;
+  bool evaluate_ = false;
 };
 
 class ShowCommand final : public cli::Command {
@@ -138,14 +142,19 @@ class StreamCommand final : public cli::Command {
     if (!c.ok()) return cli::fail(ctx, name(), c.status());
     Result<nlohmann::json> sub = (*c)->call({{"cmd", "subscribe"}, {"events", {"frame"}}}, std::chrono::seconds(5));
     if (!sub.ok()) return cli::fail(ctx, name(), sub.status());
+    nlohmann::json frames = nlohmann::json::array();
     for (;;) {
       Result<nlohmann::json> m = (*c)->read(std::chrono::seconds(30));
       if (!m.ok()) return cli::fail(ctx, name(), m.status());
       if ((*m)["class"] == "STREAM_END") {
         nlohmann::json out = (*m)["stats"];
         out["class"] = "STREAM_STATS";
-        return cli::emit(ctx, out, human_lines(out));
+        out["why"] = (*m)["why"];
+        std::string human = human_lines(out);
+        out["frames"] = std::move(frames);  // every FRAME event seen (with --json only: it is long)
+        return cli::emit(ctx, out, human);
       }
+      if ((*m)["class"] == "FRAME" && frames.size() < 100000) frames.push_back(*m);
       if (!ctx.json && (*m)["class"] == "FRAME") {
         char line[160];
         std::snprintf(line, sizeof line, "frame %6llu  %5.1f fps  latency %6.1f ms  solve %6.1f ms  residual %s\n",
@@ -276,7 +285,41 @@ class ShutdownCommand final : public cli::Command {
   int run(const cli::Context& ctx) override { return print_reply(ctx, name(), request({{"cmd", "shutdown"}}), "frod is stopping"); }
 };
 
+class SimFaultCommand final : public cli::Command {
+ public:
+  std::string name() const override { return "sim-fault"; }
+  std::string summary() const override { return "Simulated rigs: unplug or replug the camera or the stage"; }
+  void declare(cli::Options& o) override {
+    o.positional("device", &device_, "camera | stage", true);
+    o.positional("action", &action_, "unplug | replug", true);
+  }
+  int run(const cli::Context& ctx) override {
+    return print_reply(ctx, name(), request({{"cmd", "sim_fault"}, {"device", device_}, {"action", action_}}));
+  }
+
+ private:
+  std::string device_, action_;
+};
+
+// Any request, as JSON text: for scripts and for trying the protocol by hand.
+class RequestCommand final : public cli::Command {
+ public:
+  std::string name() const override { return "request"; }
+  std::string summary() const override { return "Send one request given as JSON ('{\"cmd\":\"sim_truth\"}') and print the reply"; }
+  void declare(cli::Options& o) override { o.positional("json", &text_, "The request object", true); }
+  int run(const cli::Context& ctx) override {
+    Result<nlohmann::json> body = parse_json(text_, "request");
+    if (!body.ok()) return cli::fail(ctx, name(), body.status());
+    return print_reply(ctx, name(), request(*body));
+  }
+
+ private:
+  std::string text_;
+};
+
 }  // namespace
+FRO_REGISTER_COMMAND("froctl", SimFaultCommand);
+FRO_REGISTER_COMMAND("froctl", RequestCommand);
 FRO_REGISTER_COMMAND("froctl", StatusCommand);
 FRO_REGISTER_COMMAND("froctl", LoadSceneCommand);
 FRO_REGISTER_COMMAND("froctl", SolveCommand);

@@ -8,7 +8,7 @@ target_link_libraries(test_daemon PRIVATE fro::daemon GTest::gtest GTest::gtest_
 target_compile_definitions(test_daemon PRIVATE FRO_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FRO_BINARY_DIR="${PROJECT_BINARY_DIR}")
 set_target_properties(test_daemon PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
 # The process tests start bin/frod and run bin/froctl.
-# (test_daemon needs frod and froctl built: see the dependency below)
+add_dependencies(test_daemon frod froctl)
 include(GoogleTest)
 gtest_discover_tests(test_daemon DISCOVERY_MODE PRE_TEST
   PROPERTIES LABELS "daemon;threads" ENVIRONMENT "FRO_BIN_DIR=${PROJECT_BINARY_DIR}/bin")
