@@ -111,9 +111,17 @@ struct RowScratch {
   std::vector<std::pair<std::int32_t, float>> loose;
 };
 
+// A run of consecutive layer pixels in one row of the matrix: columns col .. col + len - 1, whose
+// values lie consecutively in the block's value array. Footprints are small 2D patches, so a row is a
+// few short runs: one index per run instead of one per value, and contiguous loads.
+struct Run {
+  std::int32_t col;
+  std::int32_t len;
+};
+
 // Appends the merged taps (ascending column, duplicates summed) of one retinal pixel of one view.
 void merged_row(const ModelSetup& setup, const std::vector<std::int64_t>& offsets, const ViewMaps& vm,
-                std::int32_t pixel, RowScratch& sc, std::vector<std::int32_t>& cols, std::vector<float>& vals) {
+                std::int32_t pixel, RowScratch& sc, std::vector<Run>& runs, std::vector<float>& vals) {
   const int W = setup.retina.width;
   const double cr = pixel % W, rr = pixel / W;
   const size_t L = setup.stack.layers.size();
@@ -145,14 +153,15 @@ void merged_row(const ModelSetup& setup, const std::vector<std::int64_t>& offset
         p[sy] += w * (1 - t.fx) * t.fy;
         p[sy + sx] += w * t.fx * t.fy;
       }
-      for (int r = 0; r < ph; ++r)
-        for (int c = 0; c < pw; ++c) {
-          const float v = sc.patch[r * pw + c];
-          if (v != 0.f) {
-            cols.push_back(static_cast<std::int32_t>(offsets[j] + (rmin + r) * ls.width + cmin + c));
-            vals.push_back(v);
-          }
-        }
+      for (int r = 0; r < ph; ++r) {
+        const float* row = sc.patch.data() + r * pw;
+        int first = 0, last = pw - 1;
+        while (first < pw && row[first] == 0.f) ++first;
+        if (first == pw) continue;
+        while (row[last] == 0.f) --last;
+        runs.push_back({static_cast<std::int32_t>(offsets[j] + (rmin + r) * ls.width + cmin + first), last - first + 1});
+        vals.insert(vals.end(), row + first, row + last + 1);
+      }
     } else {  // a huge footprint (focus far from the layer): sort and merge instead
       sc.loose.clear();
       for (const auto& t : sc.taps) {
@@ -167,29 +176,35 @@ void merged_row(const ModelSetup& setup, const std::vector<std::int64_t>& offset
         float acc = 0;
         size_t k = i;
         for (; k < sc.loose.size() && sc.loose[k].first == sc.loose[i].first; ++k) acc += sc.loose[k].second;
-        if (acc != 0.f) cols.push_back(sc.loose[i].first), vals.push_back(acc);
+        if (acc != 0.f) {
+          const std::int32_t col = sc.loose[i].first;
+          if (!runs.empty() && runs.back().col + runs.back().len == col) ++runs.back().len;
+          else runs.push_back({col, 1});
+          vals.push_back(acc);
+        }
         i = k;
       }
     }
   }
 }
 
-// Merged taps per row, measured on a sample of rows of every view.
-double mean_merged_taps(const ModelSetup& setup, const std::vector<ViewMaps>& maps, const std::vector<std::int32_t>& kept) {
+// Bytes per merged row, measured on a sample of rows of every view.
+double mean_row_bytes(const ModelSetup& setup, const std::vector<ViewMaps>& maps, const std::vector<std::int32_t>& kept) {
   std::vector<std::int64_t> offsets{0};
   for (const auto& l : setup.stack.layers) offsets.push_back(offsets.back() + l.sampling.pixel_count());
   RowScratch sc;
-  std::vector<std::int32_t> cols;
+  std::vector<Run> runs;
   std::vector<float> vals;
   std::int64_t rows = 0;
   const size_t probes = std::min<size_t>(kept.size(), 24);
   for (size_t v = 0; v < maps.size(); v += std::max<size_t>(1, maps.size() / 12)) {
     for (size_t i = 0; i < probes; ++i) {
-      merged_row(setup, offsets, maps[v], kept[(i * 7919 + kept.size() / 2) % kept.size()], sc, cols, vals);
+      merged_row(setup, offsets, maps[v], kept[(i * 7919 + kept.size() / 2) % kept.size()], sc, runs, vals);
       ++rows;
     }
   }
-  return rows ? static_cast<double>(cols.size()) / rows : 0.0;
+  // Bytes per row: values, runs, and the two row pointers.
+  return rows ? (4.0 * vals.size() + 8.0 * runs.size()) / rows + 16.0 : 0.0;
 }
 
 constexpr std::int64_t kBlockRows = 2048;
@@ -199,16 +214,16 @@ class ExactModel final : public ForwardModel {
   explicit ExactModel(ModelSetup setup) : ForwardModel(std::move(setup)) {
     const double t0 = now_s();
     maps_ = build_view_maps(setup_);
-    const double taps = mean_merged_taps(setup_, maps_, kept_rows_);
-    const double bytes = taps * 8.0 * static_cast<double>(rows()) * 1.1 + rows() * 8.0;
+    const double bytes = mean_row_bytes(setup_, maps_, kept_rows_) * static_cast<double>(rows()) * 1.1;
     if (setup_.precompute_budget_bytes > 0 && bytes <= static_cast<double>(setup_.precompute_budget_bytes)) precompute();
     setup_seconds_ = now_s() - t0;
   }
-  std::string name() const override { return precomputed_ ? "exact (merged sparse rows)" : "exact (matrix-free)"; }
+  std::string name() const override { return precomputed_ ? "exact (merged sparse rows, runs)" : "exact (matrix-free)"; }
 
   std::uint64_t memory_bytes() const override {
     std::uint64_t b = 0;
-    for (const auto& blk : blocks_) b += blk.ptr.capacity() * 8 + blk.col.capacity() * 4 + blk.val.capacity() * 4;
+    for (const auto& blk : blocks_)
+      b += (blk.run_ptr.capacity() + blk.val_ptr.capacity()) * 8 + blk.runs.capacity() * sizeof(Run) + blk.val.capacity() * 4;
     for (const auto& m : maps_) b += m.maps.capacity() * sizeof(PlaneMap);
     return b;
   }
@@ -222,8 +237,14 @@ class ExactModel final : public ForwardModel {
         const Block& blk = blocks_[b];
         for (std::int64_t r = r0; r < r1; ++r) {
           float acc = 0;
-          const std::int64_t e0 = blk.ptr[r - r0], e1 = blk.ptr[r - r0 + 1];
-          for (std::int64_t e = e0; e < e1; ++e) acc += blk.val[e] * x[blk.col[e]];
+          const float* v = blk.val.data() + blk.val_ptr[r - r0];
+          for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
+            const float* xs = x + blk.runs[k].col;
+            const int n = blk.runs[k].len;
+#pragma omp simd reduction(+ : acc)
+            for (int i = 0; i < n; ++i) acc += v[i] * xs[i];
+            v += n;
+          }
           y[r] = acc;
         }
       } else {
@@ -244,10 +265,16 @@ class ExactModel final : public ForwardModel {
         if (precomputed_) {
           const Block& blk = blocks_[b];
           for (std::int64_t r = r0; r < r1; ++r) {
-            const float v = y[r];
-            if (v == 0.f) continue;
-            const std::int64_t e0 = blk.ptr[r - r0], e1 = blk.ptr[r - r0 + 1];
-            for (std::int64_t e = e0; e < e1; ++e) local[blk.col[e]] += blk.val[e] * v;
+            const float yr = y[r];
+            if (yr == 0.f) continue;
+            const float* v = blk.val.data() + blk.val_ptr[r - r0];
+            for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
+              float* xs = local.data() + blk.runs[k].col;
+              const int n = blk.runs[k].len;
+#pragma omp simd
+              for (int i = 0; i < n; ++i) xs[i] += v[i] * yr;
+              v += n;
+            }
           }
         } else {
           for (std::int64_t r = r0; r < r1; ++r)
@@ -261,8 +288,9 @@ class ExactModel final : public ForwardModel {
 
  private:
   struct Block {
-    std::vector<std::int64_t> ptr;
-    std::vector<std::int32_t> col;
+    std::vector<std::int64_t> run_ptr;  // per row, into runs
+    std::vector<std::int64_t> val_ptr;  // per row, into val
+    std::vector<Run> runs;
     std::vector<float> val;
   };
 
@@ -278,14 +306,17 @@ class ExactModel final : public ForwardModel {
       for (std::int64_t b = 0; b < nb; ++b) {
         Block& blk = blocks_[b];
         const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
-        blk.ptr.reserve(static_cast<size_t>(r1 - r0 + 1));
-        blk.ptr.push_back(0);
+        blk.run_ptr.reserve(static_cast<size_t>(r1 - r0 + 1));
+        blk.val_ptr.reserve(static_cast<size_t>(r1 - r0 + 1));
+        blk.run_ptr.push_back(0);
+        blk.val_ptr.push_back(0);
         for (std::int64_t r = r0; r < r1; ++r) {
           const int view = static_cast<int>(r / rows_per_view());
-          merged_row(setup_, layer_offsets_, maps_[view], kept_rows_[r % rows_per_view()], sc, blk.col, blk.val);
-          blk.ptr.push_back(static_cast<std::int64_t>(blk.col.size()));
+          merged_row(setup_, layer_offsets_, maps_[view], kept_rows_[r % rows_per_view()], sc, blk.runs, blk.val);
+          blk.run_ptr.push_back(static_cast<std::int64_t>(blk.runs.size()));
+          blk.val_ptr.push_back(static_cast<std::int64_t>(blk.val.size()));
         }
-        blk.col.shrink_to_fit();
+        blk.runs.shrink_to_fit();
         blk.val.shrink_to_fit();
       }
     }

@@ -193,10 +193,14 @@ Result<LinearImage> read_png_linear(const std::string& path, bool linear_encoded
     if (!std::filesystem::exists(path)) return NotFound(path + ": image file does not exist");
     return bytes.status();
   }
-  FRO_RETURN_IF_ERROR(check_png_header(*bytes, path));
+  return decode_png_linear(*bytes, path, linear_encoded);
+}
+
+Result<LinearImage> decode_png_linear(const std::string& bytes, const std::string& path, bool linear_encoded) {
+  FRO_RETURN_IF_ERROR(check_png_header(bytes, path));
   cv::Mat img;
   try {
-    std::vector<uchar> buf(bytes->begin(), bytes->end());
+    std::vector<uchar> buf(bytes.begin(), bytes.end());
     img = cv::imdecode(buf, cv::IMREAD_UNCHANGED);
   } catch (const cv::Exception& e) {
     return ParseError(path + ": cannot decode PNG: " + e.what());

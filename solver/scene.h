@@ -69,6 +69,8 @@ struct LinearImage {
 };
 // `linear_encoded`: the file holds linear values (our layer_<j>_linear.png), no gamma decode.
 Result<LinearImage> read_png_linear(const std::string& path, bool linear_encoded = false);
+// The same from bytes in memory (`what` names them in messages).
+Result<LinearImage> decode_png_linear(const std::string& bytes, const std::string& what, bool linear_encoded = false);
 // 8-bit display-encoded (gamma 2.2) PNG of a linear image, written atomically.
 Status write_png_display(const std::string& path, const cv::Mat& linear);
 // 16-bit linear PNG, written atomically.
