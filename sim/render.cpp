@@ -19,25 +19,21 @@ namespace fro::sim::internal {
 namespace {
 
 // Bilinear sample of a single-channel float image at continuous pixel coordinates (pixel centres at
-// integers); zero outside the image (the panel's light ends at its edge).
-inline float bilinear_zero(const cv::Mat& img, double x, double y) {
-  const double fx0 = std::floor(x), fy0 = std::floor(y);
-  const int x0 = static_cast<int>(fx0), y0 = static_cast<int>(fy0);
-  if (x0 < -1 || y0 < -1 || x0 >= img.cols || y0 >= img.rows) return 0.0f;
-  const float ax = static_cast<float>(x - fx0), ay = static_cast<float>(y - fy0);
-  auto at = [&](int xx, int yy) -> float {
-    if (xx < 0 || yy < 0 || xx >= img.cols || yy >= img.rows) return 0.0f;
-    return img.ptr<float>(yy)[xx];
-  };
-  if (x0 >= 0 && y0 >= 0 && x0 + 1 < img.cols && y0 + 1 < img.rows) {
-    const float* r0 = img.ptr<float>(y0) + x0;
-    const float* r1 = img.ptr<float>(y0 + 1) + x0;
-    const float top = r0[0] + ax * (r0[1] - r0[0]);
-    const float bottom = r1[0] + ax * (r1[1] - r1[0]);
-    return top + ay * (bottom - top);
-  }
-  const float top = at(x0, y0) + ax * (at(x0 + 1, y0) - at(x0, y0));
-  const float bottom = at(x0, y0 + 1) + ax * (at(x0 + 1, y0 + 1) - at(x0, y0 + 1));
+// integers), with the project's layer-edge convention (solver/ray_geometry.h): inside the image's
+// extent [-0.5, W - 0.5] x [-0.5, H - 0.5] the clamped bilinear value, outside 0 (the panel is black
+// beyond its edge).
+inline float bilinear_edge(const cv::Mat& img, double x, double y) {
+  if (!(x >= -0.5 && x <= img.cols - 0.5 && y >= -0.5 && y <= img.rows - 0.5)) return 0.0f;
+  x = std::clamp(x, 0.0, img.cols - 1.0);
+  y = std::clamp(y, 0.0, img.rows - 1.0);
+  const int x0 = std::min(static_cast<int>(x), std::max(img.cols - 2, 0));
+  const int y0 = std::min(static_cast<int>(y), std::max(img.rows - 2, 0));
+  const int x1 = std::min(x0 + 1, img.cols - 1), y1 = std::min(y0 + 1, img.rows - 1);
+  const float ax = static_cast<float>(x - x0), ay = static_cast<float>(y - y0);
+  const float* r0 = img.ptr<float>(y0);
+  const float* r1 = img.ptr<float>(y1);
+  const float top = r0[x0] + ax * (r0[x1] - r0[x0]);
+  const float bottom = r1[x0] + ax * (r1[x1] - r1[x0]);
   return top + ay * (bottom - top);
 }
 
@@ -60,9 +56,12 @@ inline bool land(const optics::Ray& ray, const RenderLayer& L, cv::Point2d* appa
 }
 
 // The defocus kernel of one colour plane of one layer, for the sensor's centre pixel: filter2D
-// correlates, so dst(x) = sum_k K(k) src(x + k - anchor) = mean over samples of bilinear(src, x + delta_s).
+// correlates, so dst(x) = sum_k K(k) src(x + k - anchor) = mean over samples of bilinear(src, x + delta_s),
+// exactly the ray trace's value wherever the footprint equals the centre pixel's.
+// `factor`: the kernel acts on the panel upsampled by this factor (upsample_bilinear).
 cv::Mat footprint_kernel(const RenderLayer& L, const cv::Matx23d& A, const optics::ViewerModel& cam, const Geometry& g,
-                         double focus_d, const std::vector<optics::PupilSample>& samples, cv::Point* anchor) {
+                         double focus_d, const std::vector<optics::PupilSample>& samples, int factor,
+                         cv::Point* anchor) {
   cv::Point2d app0;
   const optics::Ray chief = optics::retinal_ray(cam, g.R, g.P, 0.0, 0.0, focus_d, {0.0, 0.0});
   if (!land(chief, L, &app0)) {
@@ -75,7 +74,7 @@ cv::Mat footprint_kernel(const RenderLayer& L, const cv::Matx23d& A, const optic
   for (const auto& s : samples) {
     cv::Point2d app;
     if (!land(optics::retinal_ray(cam, g.R, g.P, 0.0, 0.0, focus_d, s), L, &app)) continue;
-    deltas.push_back(apply(A, app.x, app.y) - x0);
+    deltas.push_back((apply(A, app.x, app.y) - x0) * factor);
   }
   if (deltas.empty()) deltas.push_back({0, 0});
   int min_x = 0, max_x = 0, min_y = 0, max_y = 0;
@@ -102,41 +101,120 @@ cv::Mat footprint_kernel(const RenderLayer& L, const cv::Matx23d& A, const optic
   return K32;
 }
 
+// The panel's light upsampled by `factor` with its own bilinear interpolant (sample i at i / factor),
+// so that bilinear interpolation on the fine grid reproduces bilinear interpolation on the panel
+// exactly: (W - 1) factor + 1 samples per row.
+cv::Mat upsample_bilinear(const cv::Mat& src, int factor) {
+  if (factor == 1) return src;
+  const int W = src.cols, H = src.rows;
+  const int w2 = (W - 1) * factor + 1, h2 = (H - 1) * factor + 1;
+  cv::Mat rows(H, w2, CV_32F);
+  for (int y = 0; y < H; ++y) {
+    const float* in = src.ptr<float>(y);
+    float* out = rows.ptr<float>(y);
+    for (int x = 0; x < w2; ++x) {
+      const int i = std::min(x / factor, W - 2 < 0 ? 0 : W - 2);
+      const float a = static_cast<float>(x - i * factor) / factor;
+      out[x] = W == 1 ? in[0] : in[i] + a * (in[i + 1] - in[i]);
+    }
+  }
+  cv::Mat out(h2, w2, CV_32F);
+  for (int y = 0; y < h2; ++y) {
+    const int i = std::min(y / factor, H - 2 < 0 ? 0 : H - 2);
+    const float a = static_cast<float>(y - i * factor) / factor;
+    const float* r0 = rows.ptr<float>(i);
+    const float* r1 = rows.ptr<float>(H == 1 ? i : i + 1);
+    float* o = out.ptr<float>(y);
+    for (int x = 0; x < w2; ++x) o[x] = H == 1 ? r0[x] : r0[x] + a * (r1[x] - r0[x]);
+  }
+  return out;
+}
+
+// A blurred colour plane on the fine grid, for the hot loop: one bounds check (the edge convention of
+// bilinear_edge, in panel pixels), clamping, and a replicated last row and column so that the
+// right-hand neighbour always exists.
+struct BlurredPlane {
+  cv::Mat data;
+  const float* base = nullptr;
+  size_t stride = 0;  // floats per row
+  float panel_w = 0, panel_h = 0;  // panel size in pixels
+  float factor = 1, max_x = 0, max_y = 0;
+
+  inline float sample(float x, float y) const {
+    if (!(x >= -0.5f && x <= panel_w - 0.5f && y >= -0.5f && y <= panel_h - 0.5f)) return 0.0f;
+    const float px = std::clamp(x * factor, 0.0f, max_x), py = std::clamp(y * factor, 0.0f, max_y);
+    const int ix = static_cast<int>(px), iy = static_cast<int>(py);
+    const float ax = px - ix, ay = py - iy;
+    const float* r0 = base + iy * stride + ix;
+    const float* r1 = r0 + stride;
+    const float top = r0[0] + ax * (r0[1] - r0[0]);
+    const float bottom = r1[0] + ax * (r1[1] - r1[0]);
+    return top + ay * (bottom - top);
+  }
+};
+
 void render_fast(const std::vector<RenderLayer>& layers, const optics::ViewerModel& cam, const optics::ImageSampling& sensor,
                  const Geometry& g, double focus_d, const cv::Rect& region,
-                 const std::vector<optics::PupilSample>& samples, cv::Mat& out) {
+                 const std::vector<optics::PupilSample>& samples, int oversampling, cv::Mat& out) {
   for (const RenderLayer& L : layers) {
     std::array<cv::Mat, 3> planes;
     cv::split(L.nits, planes.data());
-    std::array<cv::Mat, 3> blurred;
+    std::array<BlurredPlane, 3> blurred;
     for (int p = 0; p < 3; ++p) {
       cv::Point anchor;
-      const cv::Mat K = footprint_kernel(L, L.apparent_to_panel[p], cam, g, focus_d, samples, &anchor);
+      const cv::Mat K = footprint_kernel(L, L.apparent_to_panel[p], cam, g, focus_d, samples, oversampling, &anchor);
+      const cv::Mat fine = upsample_bilinear(planes[p], oversampling);
+      cv::Mat b;
       if (K.total() == 1) {
-        blurred[p] = planes[p];
+        b = fine;
       } else {
-        cv::filter2D(planes[p], blurred[p], CV_32F, K, anchor, 0.0, cv::BORDER_CONSTANT);
+        cv::filter2D(fine, b, CV_32F, K, anchor, 0.0, cv::BORDER_CONSTANT);
       }
+      BlurredPlane& bp = blurred[p];
+      cv::copyMakeBorder(b, bp.data, 0, 1, 0, 1, cv::BORDER_REPLICATE);
+      bp.base = bp.data.ptr<float>(0);
+      bp.stride = bp.data.step1();
+      bp.panel_w = static_cast<float>(planes[p].cols);
+      bp.panel_h = static_cast<float>(planes[p].rows);
+      bp.factor = static_cast<float>(oversampling);
+      bp.max_x = static_cast<float>(b.cols - 1);
+      bp.max_y = static_cast<float>(b.rows - 1);
     }
     const double d = L.depth_d;
     const double along = 1.0 - g.P.z() * d;
     if (!(along > 0)) continue;  // the plane stands behind the pupil: it cannot be seen
+    // Sensor column -> layer apparent pixel along one row is a 1-D projective map: with the chief
+    // direction D = R (u, v, 1) linear in the column, the layer column is (a + b col) / (c + e col).
     const optics::Vec3 c0 = g.R.col(0), c1 = g.R.col(1), c2 = g.R.col(2);
+    const double du = sensor.tangent_span_x() / sensor.width;  // u per sensor column
+    const double u0 = sensor.u_of_col(region.x);
+    const double sx = L.sampling.width / L.sampling.tangent_span_x(), ox = L.sampling.col_of_u(0.0);
+    const double sy = -L.sampling.height / L.sampling.tangent_span_y(), oy = L.sampling.row_of_v(0.0);
+    std::array<std::array<float, 6>, 3> A;
+    for (int p = 0; p < 3; ++p)
+      for (int k = 0; k < 6; ++k) A[p][k] = static_cast<float>(L.apparent_to_panel[p](k / 3, k % 3));
 #pragma omp parallel for schedule(static)
     for (int row = 0; row < region.height; ++row) {
       float* o = out.ptr<float>(row);
       const double v = sensor.v_of_row(region.y + row);
-      const optics::Vec3 base = v * c1 + c2;
+      const optics::Vec3 base = u0 * c0 + v * c1 + c2;  // D at the region's first column
+      const optics::Vec3 step = du * c0;
+      // Layer apparent column = ox + sx (Px d + along Dx / Dz), likewise the row: numerators and the
+      // denominator are linear in the column index.
+      const double nx0 = ox * base.z() + sx * (g.P.x() * d * base.z() + along * base.x());
+      const double nxs = ox * step.z() + sx * (g.P.x() * d * step.z() + along * step.x());
+      const double ny0 = oy * base.z() + sy * (g.P.y() * d * base.z() + along * base.y());
+      const double nys = oy * step.z() + sy * (g.P.y() * d * step.z() + along * step.y());
       for (int col = 0; col < region.width; ++col) {
-        const double u = sensor.u_of_col(region.x + col);
-        const optics::Vec3 D = u * c0 + base;  // R (u, v, 1): the chief ray's direction
-        if (!(D.z() > 0)) continue;
-        const double tu = g.P.x() * d + along * D.x() / D.z();
-        const double tv = g.P.y() * d + along * D.y() / D.z();
-        const double ac = L.sampling.col_of_u(tu), ar = L.sampling.row_of_v(tv);
+        const double dz = base.z() + col * step.z();
+        if (!(dz > 0)) continue;
+        const double inv = 1.0 / dz;
+        const float ac = static_cast<float>((nx0 + col * nxs) * inv);
+        const float ar = static_cast<float>((ny0 + col * nys) * inv);
         for (int p = 0; p < 3; ++p) {
-          const cv::Point2d x = apply(L.apparent_to_panel[p], ac, ar);
-          o[3 * col + p] += bilinear_zero(blurred[p], x.x, x.y);
+          const float x = A[p][0] * ac + A[p][1] * ar + A[p][2];
+          const float y = A[p][3] * ac + A[p][4] * ar + A[p][5];
+          o[3 * col + p] += blurred[p].sample(x, y);
         }
       }
     }
@@ -163,7 +241,7 @@ void render_trace(const std::vector<RenderLayer>& layers, const optics::ViewerMo
           if (!land(ray, layers[j], &app)) continue;
           for (int p = 0; p < 3; ++p) {
             const cv::Point2d x = apply(layers[j].apparent_to_panel[p], app.x, app.y);
-            acc[p] += bilinear_zero(planes[j][p], x.x, x.y);
+            acc[p] += bilinear_edge(planes[j][p], x.x, x.y);
           }
         }
       }
@@ -176,13 +254,13 @@ void render_trace(const std::vector<RenderLayer>& layers, const optics::ViewerMo
 
 cv::Mat render(const std::vector<RenderLayer>& layers, const optics::ViewerModel& camera,
                const optics::ImageSampling& sensor, const ViewState& view, const cv::Rect& region, RenderMode mode,
-               int pupil_samples_per_side) {
+               int pupil_samples_per_side, int oversampling) {
   const optics::Gaze gaze{view.camera_turn_deg, 0.0};
   const Geometry g{optics::gaze_rotation(gaze), optics::pupil_centre(camera, gaze)};
   const auto samples = optics::pupil_samples(camera.pupil_radius_m, pupil_samples_per_side);
   cv::Mat out = cv::Mat::zeros(region.height, region.width, CV_32FC3);
   if (mode == RenderMode::kFast) {
-    render_fast(layers, camera, sensor, g, view.focus_d, region, samples, out);
+    render_fast(layers, camera, sensor, g, view.focus_d, region, samples, oversampling, out);
   } else {
     render_trace(layers, camera, sensor, g, view.focus_d, region, samples, out);
   }

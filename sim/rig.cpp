@@ -57,6 +57,8 @@ Status validate(const SimOptions& o) {
   FRO_RETURN_IF_ERROR(optics::validate(o.sensor_sampling(), "sim options: sensor"));
   if (o.pupil_samples < 1 || o.pupil_samples > 64)
     return InvalidArgument("sim options: pupil_samples must be 1..64 per side, got " + std::to_string(o.pupil_samples));
+  if (o.blur_oversampling < 1 || o.blur_oversampling > 4)
+    return InvalidArgument("sim options: blur_oversampling must be 1..4, got " + std::to_string(o.blur_oversampling));
   if (o.mirror_x.size() > o.layers.layers.size())
     return InvalidArgument("sim options: mirror_x names " + std::to_string(o.mirror_x.size()) + " panels, the rig has " +
                            std::to_string(o.layers.layers.size()));
@@ -250,6 +252,17 @@ struct SimRig::Impl {
   uint64_t layers_generation = ~0ull;
   std::vector<RenderLayer> layers;
 
+  // The last render, reused while nothing changed (frame averaging captures one view many times).
+  struct RenderKey {
+    uint64_t generation;
+    double turn, focus;
+    cv::Rect region;
+    RenderMode mode;
+    bool operator==(const RenderKey&) const = default;
+  };
+  std::optional<RenderKey> last_key;
+  cv::Mat last_luminance;
+
   CameraState camera;
 };
 
@@ -360,8 +373,12 @@ Result<cv::Mat> SimRig::render_luminance(const ViewState& view, std::optional<cv
                            "x" + std::to_string(full.height) + " sensor");
 
   std::vector<RenderLayer> layers;
+  const RenderMode render_mode = mode.value_or(options_.render);
+  Impl::RenderKey key;
   {
     std::lock_guard lock(impl_->mutex);
+    key = {impl_->panel_generation, view.camera_turn_deg, view.focus_d, roi, render_mode};
+    if (impl_->last_key && *impl_->last_key == key) return impl_->last_luminance.clone();
     if (impl_->layers_generation != impl_->panel_generation) {
       impl_->layers.clear();
       for (size_t j = 0; j < options_.layers.layers.size(); ++j) {
@@ -403,8 +420,12 @@ Result<cv::Mat> SimRig::render_luminance(const ViewState& view, std::optional<cv
   }
   optics::ViewerModel camera = options_.nominal_camera();
   camera.axis_distance_m = truth_.camera.axis_distance_m;
-  return internal::render(layers, camera, options_.sensor_sampling(), view, roi, mode.value_or(options_.render),
-                          options_.pupil_samples);
+  cv::Mat out = internal::render(layers, camera, options_.sensor_sampling(), view, roi, render_mode, options_.pupil_samples,
+                                 options_.blur_oversampling);
+  std::lock_guard lock(impl_->mutex);
+  impl_->last_key = key;
+  impl_->last_luminance = out.clone();
+  return out;
 }
 
 // ---------------------------------------------------------------------------------------------

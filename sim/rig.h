@@ -64,6 +64,9 @@ struct SimOptions {
   SensorKind sensor = SensorKind::kMono;
   int pupil_samples = 11;  // per side of the pupil grid (optics::pupil_samples)
   RenderMode render = RenderMode::kFast;
+  // kFast blurs the panel on a grid this many times finer than its pixels (1: at panel resolution,
+  // faster, about 6 dB further from the ray trace on fine texture; docs/SIM.md).
+  int blur_oversampling = 2;
   double frame_rate_hz = 30.0;  // the device clock of free-run frames (timestamps are simulated)
 
   std::optional<Background> background;
@@ -181,6 +184,8 @@ class SimRig : public std::enable_shared_from_this<SimRig> {
   SimOptions options_;
   SimTruth truth_;
   std::unique_ptr<Impl> impl_;
+  friend class SimCamera;  // the backends (sim/rig.cpp) share the rig's state
+  friend class SimPanel;
 };
 
 // Registers the "sim" camera ("sim:") and panels ("sim:0", "sim:1") of one rig.

@@ -66,6 +66,6 @@ double max_dn(capture::PixelFormat format);
 // Renders the luminance reaching the sensor (nits, CV_32FC3 BGR) over `region` of the sensor.
 cv::Mat render(const std::vector<RenderLayer>& layers, const optics::ViewerModel& camera,
                const optics::ImageSampling& sensor, const ViewState& view, const cv::Rect& region, RenderMode mode,
-               int pupil_samples_per_side);
+               int pupil_samples_per_side, int oversampling);
 
 }  // namespace fro::sim::internal

@@ -130,7 +130,7 @@ TEST(SimTruthTest, TheInterfacesCarryNoTruth) {
   auto cam = cameras.open("sim:");
   ASSERT_TRUE(cam.ok()) << cam.status().to_string();
   const capture::CameraInfo info = (*cam)->info();
-  EXPECT_EQ(info.width, 192);
+  EXPECT_EQ(info.width, 256);
   EXPECT_EQ(info.model.find("axis"), std::string::npos);
   EXPECT_TRUE(panels.open("sim:0").ok());
   EXPECT_TRUE(panels.open("sim:1").ok());
@@ -229,17 +229,23 @@ TEST(SimCameraTest, TheLayerInFocusIsSharper) {
 
 TEST(SimCameraTest, FastRendererMatchesTheRayTrace) {
   for (bool imperfections : {false, true}) {
-    auto rig = make_rig(small_options(imperfections, false));
+    SimOptions o = small_options(imperfections, false);
+    o.blur_oversampling = 2;  // the default of full-size rigs
+    auto rig = make_rig(o);
     show(*rig, 0, random_texture(layer_size(*rig, 0), 1));
     auto p1 = rig->panel(1);
     ASSERT_TRUE((*p1)->show(random_texture(layer_size(*rig, 1), 2)).ok());
     ASSERT_TRUE((*p1)->commit().ok());
-    for (double turn : {0.0, 4.0}) {
-      const ViewState view{turn, 0.7};
-      auto fast = rig->render_luminance(view, std::nullopt, RenderMode::kFast);
-      auto trace = rig->render_luminance(view, std::nullopt, RenderMode::kRayTrace);
-      ASSERT_TRUE(fast.ok() && trace.ok());
-      EXPECT_GT(psnr_relative(*trace, *fast), 40.0) << "turn " << turn << " imperfections " << imperfections;
+    // The centre, where the footprint kernel is exact, and a corner, where it is furthest off.
+    for (const cv::Rect region : {cv::Rect(96, 48, 64, 48), cv::Rect(0, 0, 64, 48)}) {
+      for (double turn : {0.0, 4.0}) {
+        const ViewState view{turn, 0.7};
+        auto fast = rig->render_luminance(view, region, RenderMode::kFast);
+        auto trace = rig->render_luminance(view, region, RenderMode::kRayTrace);
+        ASSERT_TRUE(fast.ok() && trace.ok());
+        EXPECT_GT(psnr_relative(*trace, *fast), 40.0)
+            << "turn " << turn << " imperfections " << imperfections << " region x " << region.x;
+      }
     }
   }
 }
@@ -259,7 +265,8 @@ TEST(SimCameraTest, StageAngleMovesTheImageAsTheGeometrySays) {
   const cv::Size size = layer_size(*rig, 1);
   cv::Mat dot = cv::Mat::zeros(size, CV_8UC3);
   const cv::Point at(size.width / 2 + 20, size.height / 2 - 10);
-  cv::rectangle(dot, cv::Rect(at.x - 1, at.y - 1, 3, 3), cv::Scalar(255, 255, 255), cv::FILLED);
+  // Green only: the mono sensor would see red and blue where the chromatic aberration puts them.
+  cv::rectangle(dot, cv::Rect(at.x - 1, at.y - 1, 3, 3), cv::Scalar(0, 255, 0), cv::FILLED);
   show(*rig, 1, dot);  // the back layer (0.4 D nominal)
   capture::CameraSettings s;
   s.pixel_format = capture::PixelFormat::kMono16;
@@ -273,7 +280,7 @@ TEST(SimCameraTest, StageAngleMovesTheImageAsTheGeometrySays) {
   const double Z = 1.0 / s.focus_d.value();
   const optics::Vec3 X(L.sampling.u_of_col(ax) * Z, L.sampling.v_of_row(ay) * Z, Z);
   cv::Point2d previous(-1, -1);
-  for (double stage : {-4.0, 0.0, 5.0}) {
+  for (double stage : {-3.0, 0.0, 4.0}) {
     rig->set_stage_angle_deg(stage);
     auto f = grab_one(*rig, s);
     ASSERT_TRUE(f.ok());
@@ -294,31 +301,36 @@ TEST(SimCameraTest, StageAngleMovesTheImageAsTheGeometrySays) {
 TEST(SimCameraTest, ChromaticMagnificationAndOffsetAreTheTruth) {
   auto rig = make_rig(small_options(true, false, 8));
   const cv::Size size = layer_size(*rig, 0);
-  // A red and a green dot at the same panel pixel, away from the centre so magnification shows.
-  const cv::Point at(size.width / 2 + 60, size.height / 2 + 30);
+  // A white dot away from the centre, so that magnification shows as well as the offset.
+  const cv::Point at(size.width / 2 + 100, size.height / 2 + 50);
   cv::Mat dot = cv::Mat::zeros(size, CV_8UC3);
-  cv::rectangle(dot, cv::Rect(at.x - 1, at.y - 1, 3, 3), cv::Scalar(0, 255, 255), cv::FILLED);  // r and g
+  cv::rectangle(dot, cv::Rect(at.x - 1, at.y - 1, 3, 3), cv::Scalar(255, 255, 255), cv::FILLED);
   show(*rig, 0, dot);
   const double focus = rig->truth().true_depth_d(0, rig->options().layers);
-  // Turn so that the stage offset cancels: the pupil sits at the origin and the mapping is linear.
+  // At turn 0 the pupil sits at the origin and tangent maps linearly to tangent.
   auto lum = rig->render_luminance({0.0, focus});
   ASSERT_TRUE(lum.ok());
   std::vector<cv::Mat> planes;
   cv::split(*lum, planes);
-  const cv::Point2d red = centroid(planes[2], 5.0), green = centroid(planes[1], 5.0);
-  const ChannelImaging& m = rig->truth().layers[0].channel[static_cast<int>(display::Channel::kR)];
+  const cv::Point2d green = centroid(planes[1], 5.0);
   const double kx = (size.width - 1) / 2.0, ky = (size.height - 1) / 2.0;
-  // Red relative to green in panel pixels, then to sensor pixels (at turn 0 both are linear in tangent).
-  const double dx_panel = (m.magnification_x - 1.0) * (at.x - kx) + m.offset_x_px;
-  const double dy_panel = (m.magnification_y - 1.0) * (at.y - ky) + m.offset_y_px;
   const auto& ls = rig->options().layers.layers[0].sampling;
   const optics::ImageSampling ss = rig->options().sensor_sampling();
   const double px_ratio_x = (ls.tangent_span_x() / ls.width) / (ss.tangent_span_x() / ss.width);
   const double px_ratio_y = (ls.tangent_span_y() / ls.height) / (ss.tangent_span_y() / ss.height);
-  EXPECT_GT(std::hypot(dx_panel, dy_panel), 0.2);  // the test can see the effect
-  // The layer's small rotation turns the difference vector by at most a few milliradians.
-  EXPECT_NEAR(red.x - green.x, dx_panel * px_ratio_x, 0.05);
-  EXPECT_NEAR(red.y - green.y, dy_panel * px_ratio_y, 0.05);
+  double largest = 0;
+  for (display::Channel c : {display::Channel::kR, display::Channel::kB}) {
+    const cv::Point2d seen = centroid(planes[display::bgr_index(c)], 5.0);
+    const ChannelImaging& m = rig->truth().layers[0].channel[static_cast<int>(c)];
+    // Channel c relative to green in panel pixels, then in sensor pixels. The layer's small rotation
+    // turns this difference by a few milliradians only.
+    const double dx_panel = (m.magnification_x - 1.0) * (at.x - kx) + m.offset_x_px;
+    const double dy_panel = (m.magnification_y - 1.0) * (at.y - ky) + m.offset_y_px;
+    largest = std::max(largest, std::hypot(dx_panel, dy_panel));
+    EXPECT_NEAR(seen.x - green.x, dx_panel * px_ratio_x, 0.05) << display::channel_name(c);
+    EXPECT_NEAR(seen.y - green.y, dy_panel * px_ratio_y, 0.05) << display::channel_name(c);
+  }
+  EXPECT_GT(largest, 0.2);  // the test can see the effect
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -344,7 +356,6 @@ TEST(SimSensorTest, MonoAndBayerFormats) {
   auto bayer = make_rig(bo);
   show(*bayer, 0, uniform(layer_size(*bayer, 0), 0, 0, 255));
   capture::CameraSettings bs;
-  bs.exposure_us = 5000;
   auto fb = grab_one(*bayer, bs);
   ASSERT_TRUE(fb.ok()) << fb.status().to_string();
   ASSERT_EQ(fb->image.type(), CV_8UC3);
@@ -472,7 +483,7 @@ TEST(SimBadInputTest, CameraSettingsAreRefusedWithTheirName) {
                  ErrorCode::kUnsupported, "Mono8");
   expect_refused(bcam->configure(with([](auto& s) { s.pixel_format = capture::PixelFormat::kMono8; })),
                  ErrorCode::kUnsupported, "BayerRG8");
-  expect_refused(cam->configure(with([](auto& s) { s.region = cv::Rect(180, 0, 20, 10); })), ErrorCode::kInvalidArgument,
+  expect_refused(cam->configure(with([](auto& s) { s.region = cv::Rect(250, 0, 20, 10); })), ErrorCode::kInvalidArgument,
                  "region");
   expect_refused(bcam->configure(with([](auto& s) { s.region = cv::Rect(1, 0, 20, 10); })), ErrorCode::kInvalidArgument,
                  "even");
@@ -498,8 +509,8 @@ TEST(SimBadInputTest, PanelFramesOptionsAndSpecs) {
   auto rig = make_rig(small_options());
   auto panel = rig->panel(0);
   ASSERT_TRUE(panel.ok());
-  expect_refused((*panel)->show(cv::Mat::zeros(175, 350, CV_32FC3)), ErrorCode::kInvalidArgument, "CV_8UC3");
-  expect_refused((*panel)->show(cv::Mat::zeros(100, 350, CV_8UC3)), ErrorCode::kInvalidArgument, "350x175");
+  expect_refused((*panel)->show(cv::Mat::zeros(350, 700, CV_32FC3)), ErrorCode::kInvalidArgument, "CV_8UC3");
+  expect_refused((*panel)->show(cv::Mat::zeros(100, 350, CV_8UC3)), ErrorCode::kInvalidArgument, "700x350");
   expect_refused((*panel)->show(cv::Mat()), ErrorCode::kInvalidArgument, "empty");
   EXPECT_EQ(rig->panel(2).status().code(), ErrorCode::kNotFound);
   expect_refused(rig->set_panel_brightness(0, 1.5), ErrorCode::kInvalidArgument, "[0, 1]");
@@ -514,7 +525,7 @@ TEST(SimBadInputTest, PanelFramesOptionsAndSpecs) {
   expect_refused(SimRig::create(o).status(), ErrorCode::kInvalidArgument, "f_number");
   o = small_options();
   o.sensor = SensorKind::kBayerRggb;
-  o.sensor_width_px = 191;
+  o.sensor_width_px = 255;
   expect_refused(SimRig::create(o).status(), ErrorCode::kInvalidArgument, "even");
   o = small_options();
   o.layers.layers[0].depth_d = -1;

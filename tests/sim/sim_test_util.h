@@ -1,5 +1,6 @@
-// Small rigs for fast tests: a 192 x 108 sensor (the 1/2" sensor's field of view, fewer pixels) and
-// 350 x 175 layers over the paper's 38 x 19 deg.
+// Small rigs for fast tests: the paper's 700 x 350 layers over 38 x 19 deg, and a 256 x 144 sensor of
+// 2.56 x 1.44 mm behind the 12 mm lens (12.2 x 6.9 deg; a camera pixel is 0.9 layer pixel, close to
+// the real camera's sampling, so blur and focus behave as on the full sensor).
 #pragma once
 
 #include <memory>
@@ -16,9 +17,11 @@ inline SimOptions small_options(bool imperfections = false, bool noise = false, 
   o.seed = seed;
   o.imperfections = imperfections;
   o.noise = noise;
-  o.sensor_width_px = 192;
-  o.sensor_height_px = 108;
-  o.layers = optics::LayerStack::with_depths({1.0, 0.4}, optics::ImageSampling{350, 175, 38.0, 19.0});
+  o.sensor_width_px = 256;
+  o.sensor_height_px = 144;
+  o.sensor_width_mm = 2.56;
+  o.sensor_height_mm = 1.44;
+  o.blur_oversampling = 1;  // faster; the renderer test sets the default 2
   return o;
 }
 
