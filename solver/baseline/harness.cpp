@@ -305,4 +305,51 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
   return rep;
 }
 
+Result<AdaptiveStudy> run_adaptive_study(const std::string& name, const std::vector<Scene>& frames, const ProblemSpec& spec,
+                                         const SolveOptions& options, const AdaptiveOptions& adaptive,
+                                         const QualityOptions& quality, double warm_tolerance) {
+  if (frames.empty()) return InvalidArgument("adaptive study: no frames");
+  AdaptiveStudy st;
+  st.scene_name = name;
+  st.frames = static_cast<int>(frames.size());
+  ProblemSpec full = spec;
+  full.focal_depths_d = resolve_focal_depths(spec, &frames.front());
+
+  // Full: one model, every frame solved, warm-started after the first.
+  std::vector<cv::Mat> full_layers;
+  {
+    auto t0 = Clock::now();
+    FRO_ASSIGN_OR_RETURN(auto solver, Solver::create(full, options));
+    for (const Scene& s : frames) {
+      FRO_ASSIGN_OR_RETURN(SolveResult r, solver->solve(s, full_layers.empty() ? nullptr : &full_layers));
+      st.full_iterations += r.summary.iterations;
+      full_layers = std::move(r.layers);
+    }
+    st.full_s = seconds_since(t0) / st.frames;
+    st.full_iterations /= st.frames;
+  }
+  // Adaptive: planned on the first frame (a sequence keeps one geometry), then streamed.
+  std::vector<cv::Mat> adaptive_layers;
+  {
+    auto t0 = Clock::now();
+    FRO_ASSIGN_OR_RETURN(st.plan, plan_adaptive(frames.front(), full, options, adaptive));
+    SolveOptions o = st.plan.options;
+    if (frames.size() > 1) o.tolerance = warm_tolerance;
+    FRO_ASSIGN_OR_RETURN(auto stream, AdaptiveStream::create(st.plan.spec, o));
+    for (const Scene& s : frames) {
+      FRO_ASSIGN_OR_RETURN(AdaptiveStream::Frame f, stream->next(s));
+      st.reused_frames += f.reused ? 1 : 0;
+      st.adaptive_iterations += f.reused ? 0 : f.summary.iterations;
+      if (&s != &frames.front()) st.mean_changed_fraction += f.changed_fraction;
+      adaptive_layers = std::move(f.layers);
+    }
+    st.adaptive_s = seconds_since(t0) / st.frames;
+    st.adaptive_iterations /= st.frames;
+    if (frames.size() > 1) st.mean_changed_fraction /= static_cast<double>(frames.size() - 1);
+  }
+  FRO_ASSIGN_OR_RETURN(st.full_quality, measure_quality(full_layers, frames.back(), full, quality));
+  FRO_ASSIGN_OR_RETURN(st.adaptive_quality, measure_quality(adaptive_layers, frames.back(), full, quality));
+  return st;
+}
+
 }  // namespace fro::solver::baseline

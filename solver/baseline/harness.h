@@ -21,6 +21,7 @@
 
 #include "core/status.h"
 #include "solver/baseline/assembled_projection.h"
+#include "solver/adaptive.h"
 #include "solver/baseline/sart.h"
 #include "solver/problem.h"
 #include "solver/scene.h"
@@ -100,6 +101,23 @@ struct RealtimeReport {
   bool baseline_ran = false;
 };
 Result<RealtimeReport> run_realtime(const RealtimeCase& c);
+
+// --adaptive against the full model on one scene (or a sequence: frames after the first are
+// warm-started; the adaptive side reuses unchanged frames and stops at `warm_tolerance`). Times are
+// end to end (targets + model + iterations: adaptive saves on all three); quality is measured on
+// the FULL problem's focal depths and gazes, for both sides, on the last frame.
+struct AdaptiveStudy {
+  std::string scene_name;
+  double full_s = 0, adaptive_s = 0;  // per frame for sequences
+  Quality full_quality, adaptive_quality;
+  AdaptivePlan plan;
+  int frames = 1, reused_frames = 0;
+  double mean_changed_fraction = 0;
+  double full_iterations = 0, adaptive_iterations = 0;  // per frame
+};
+Result<AdaptiveStudy> run_adaptive_study(const std::string& name, const std::vector<Scene>& frames, const ProblemSpec& spec,
+                                         const SolveOptions& options, const AdaptiveOptions& adaptive,
+                                         const QualityOptions& quality, double warm_tolerance);
 
 // Peak RSS around a phase: resets the kernel's high-water mark (where it can) and reads it after.
 class PeakRssProbe {

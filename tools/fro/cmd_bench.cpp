@@ -6,6 +6,9 @@
 //   offline_exact  the same with the exact model (the baseline's figures are shared, run once)
 //   realtime       retina 700x350; 5 iterations; 35 views; warm start from the previous frame of a
 //                  moving scene; the fast model
+//   adaptive       --adaptive against the full model on the four scenes of the issue (one plane, an
+//                  object on 10 % of the field, full-field RGB-D, a sequence where a small region
+//                  changes), at --adaptive-size (default half: layers 350x175, retina 600x300)
 #include <cstdio>
 #include <sstream>
 
@@ -47,7 +50,10 @@ class BenchCommand final : public cli::Command {
     return "Benchmark cases (offline, offline_exact, realtime): ours against the assembled-matrix baseline, with quality";
   }
   void declare(cli::Options& o) override {
-    o.option("--case", &case_, "offline | offline_exact | realtime | all");
+    o.option("--case", &case_, "offline | offline_exact | realtime | adaptive | all (all = the first three)");
+    o.option("--adaptive-size", &adaptive_size_, "adaptive: half (layers 350x175, retina 600x300) | full (the offline geometry)");
+    o.option("--model", &model_, "adaptive: exact | fast");
+    o.option("--iterations", &iterations_, "adaptive: SART iterations");
     o.option("--scene", &scene_, "offline scene: rgbd (full-field RGB-D, 0.4-1.0 D) | plane (0.7 D) | object (10 % on black)");
     o.option("--frames", &frames_, "realtime: frames of the moving scene (the first only seeds the warm start)");
     o.option("--baseline-frames", &baseline_frames_, "realtime: warm frames timed for the (slow) baseline");
@@ -126,8 +132,9 @@ class BenchCommand final : public cli::Command {
   }
 
   Result<nlohmann::json> compute() {
-    if (case_ != "offline" && case_ != "offline_exact" && case_ != "realtime" && case_ != "all")
-      return InvalidArgument("--case: expected offline|offline_exact|realtime|all, got '" + case_ + "'");
+    if (case_ != "offline" && case_ != "offline_exact" && case_ != "realtime" && case_ != "adaptive" && case_ != "all")
+      return InvalidArgument("--case: expected offline|offline_exact|realtime|adaptive|all, got '" + case_ + "'");
+    if (case_ == "adaptive") return adaptive_cases();
     if (frames_ < 2) return InvalidArgument("--frames: needs at least 2 (the first seeds the warm start), got " + std::to_string(frames_));
     if (baseline_frames_ < 1) return InvalidArgument("--baseline-frames: must be >= 1");
     if (eval_samples_ < 1 || eval_samples_ > 64) return InvalidArgument("--eval-pupil-samples: must be in [1, 64]");
@@ -188,9 +195,64 @@ class BenchCommand final : public cli::Command {
     return nlohmann::json{{"class", "BENCH"}, {"scene", scene_}, {"threads", threads_}, {"cases", cases}};
   }
 
+  Result<nlohmann::json> adaptive_cases() const {
+    if (adaptive_size_ != "half" && adaptive_size_ != "full") return InvalidArgument("--adaptive-size: expected half|full");
+    if (iterations_ < 1) return InvalidArgument("--iterations: must be >= 1");
+    FRO_ASSIGN_OR_RETURN(solver::ModelKind model, solver::parse_model_kind(model_));
+    solver::ProblemSpec spec = offline_spec();
+    solver::baseline::SceneGeometry g;
+    if (adaptive_size_ == "half") {
+      spec.stack = optics::LayerStack::with_depths({1.0, 0.4}, {350, 175, 38.0, 19.0});
+      spec.retina = {600, 300, 38.0, 19.0};
+      g.width = 350;
+      g.height = 175;
+    }
+    const solver::SolveOptions o = options(model, iterations_);
+    std::vector<std::pair<std::string, std::vector<solver::Scene>>> scenes;
+    scenes.push_back({"single_plane", {solver::baseline::single_plane(g, 0.7)}});
+    FRO_ASSIGN_OR_RETURN(solver::Scene object, solver::baseline::object_on_black(g, 0.7, 0.10));
+    scenes.push_back({"object_10pct_on_black", {object}});
+    FRO_ASSIGN_OR_RETURN(solver::Scene rgbd, solver::baseline::full_field_rgbd(g, 0.4, 1.0));
+    scenes.push_back({"full_field_rgbd", {rgbd}});
+    FRO_ASSIGN_OR_RETURN(auto seq, solver::baseline::small_change_sequence(g, 0.7, 0.02, 6));
+    scenes.push_back({"small_change_sequence", seq});
+    nlohmann::json cases = nlohmann::json::array();
+    for (const auto& [scene_name, frames] : scenes) {
+      FRO_ASSIGN_OR_RETURN(solver::baseline::AdaptiveStudy st,
+                           solver::baseline::run_adaptive_study(scene_name, frames, spec, o, {}, quality(), 2e-3));
+      const double loss = st.full_quality.worst_gaze_fpsnr_db - st.adaptive_quality.worst_gaze_fpsnr_db;
+      cases.push_back({{"name", "adaptive:" + scene_name},
+                       {"frames", st.frames},
+                       {"full_time_s", st.full_s},
+                       {"adaptive_time_s", st.adaptive_s},
+                       {"speedup", st.full_s / st.adaptive_s},
+                       {"full_worst_gaze_fpsnr_db", st.full_quality.worst_gaze_fpsnr_db},
+                       {"adaptive_worst_gaze_fpsnr_db", st.adaptive_quality.worst_gaze_fpsnr_db},
+                       {"fpsnr_loss_db", loss},
+                       {"default_eligible", loss <= 0.1},
+                       {"full_iterations", st.full_iterations},
+                       {"adaptive_iterations", st.adaptive_iterations},
+                       {"reused_frames", st.reused_frames},
+                       {"mean_changed_fraction", st.mean_changed_fraction},
+                       {"plan", st.plan.to_json()}});
+    }
+    return nlohmann::json{{"class", "BENCH"}, {"case", "adaptive"}, {"size", adaptive_size_}, {"model", model_},
+                          {"iterations", iterations_}, {"cases", cases}};
+  }
+
   static std::string human(const nlohmann::json& j) {
     std::ostringstream os;
     char line[320];
+    if (j.contains("case") && j["case"] == "adaptive") {
+      for (const auto& c : j["cases"]) {
+        std::snprintf(line, sizeof line, "%-32s full %7.2f s %6.2f dB   adaptive %7.2f s %6.2f dB   speedup %5.2fx  loss %+.2f dB\n",
+                      c["name"].get<std::string>().c_str(), c["full_time_s"].get<double>(), c["full_worst_gaze_fpsnr_db"].get<double>(),
+                      c["adaptive_time_s"].get<double>(), c["adaptive_worst_gaze_fpsnr_db"].get<double>(), c["speedup"].get<double>(),
+                      c["fpsnr_loss_db"].get<double>());
+        os << line;
+      }
+      return os.str();
+    }
     for (const auto& c : j["cases"]) {
       const std::string n = c["name"];
       if (c.contains("time_s")) {
@@ -224,8 +286,8 @@ class BenchCommand final : public cli::Command {
     return os.str();
   }
 
-  std::string case_ = "all", scene_ = "rgbd", out_;
-  int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11;
+  std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact";
+  int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
   bool no_baseline_ = false, no_quality_ = false;
 };
 
