@@ -1,5 +1,6 @@
 #include "display/x11/x11_panel.h"
 
+#include <dlfcn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -32,6 +33,24 @@ struct Session {
 Session& session() {
   static Session s;
   return s;
+}
+
+// One turn of Qt's event loop. highgui's waitKey(1) spins the loop for a whole millisecond (it
+// waits for a 1 ms timer); QCoreApplication::processEvents(AllEvents) paints what imshow queued
+// and returns (0.7 ms against 3.0 ms for two 700x350 panels under Xvfb, screenshots identical).
+// Debian's OpenCV links Qt 5 but ships no Qt headers, so the static function is found by its
+// Itanium-mangled name in the loaded libQt5Core (QFlags<> is one int, passed as one); when it is
+// absent (another highgui backend) waitKey(1) does the turn.
+using ProcessEvents = void (*)(int flags);
+ProcessEvents qt_process_events() {
+  static const ProcessEvents fn = reinterpret_cast<ProcessEvents>(
+      dlsym(RTLD_DEFAULT, "_ZN16QCoreApplication13processEventsE6QFlagsIN10QEventLoop17ProcessEventsFlagEE"));
+  return fn;
+}
+
+void turn_event_loop() {
+  if (ProcessEvents fn = qt_process_events()) fn(0);  // QEventLoop::AllEvents
+  else cv::waitKey(1);
 }
 
 Status check_thread(const Session& s) {
@@ -100,7 +119,7 @@ class X11Panel final : public Panel {
     // frame appear together and the second panel's commit costs nothing.
     if (!s.pending) return Status::Ok();
     try {
-      cv::waitKey(1);
+      turn_event_loop();
     } catch (const cv::Exception& e) {
       return DeviceError("x11 panel " + window_ + ": event loop failed: " + e.what());
     }
