@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <limits>
 
 #include "core/process_stats.h"
@@ -114,6 +115,12 @@ Result<AssembledProjection<float>> assemble_fitting(BaselineSpec* bspec, std::st
 
 }  // namespace
 
+double process_cpu_seconds() {
+  timespec ts{};
+  if (clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts) != 0) return 0;
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 PeakRssProbe::PeakRssProbe() : reset_ok_(reset_peak_rss().ok()) {}
 std::uint64_t PeakRssProbe::peak_bytes() const {
   if (!reset_ok_) return 0;
@@ -172,6 +179,7 @@ Result<OfflineReport> run_offline(const OfflineCase& c) {
 
   {  // Ours.
     PeakRssProbe rss;
+    const double cpu0 = process_cpu_seconds();
     const auto t0 = Clock::now();
     FRO_ASSIGN_OR_RETURN(auto solver, Solver::create(spec, c.options));
     rep.ours.model_s = seconds_since(t0);
@@ -188,10 +196,12 @@ Result<OfflineReport> run_offline(const OfflineCase& c) {
     rep.ours.layers = std::move(r.layers);
     solver.reset();
     rep.ours.peak_rss_bytes = rss.peak_bytes();
+    rep.ours.cpu_s = process_cpu_seconds() - cpu0;
   }
 
   if (c.run_baseline) {
     PeakRssProbe rss;
+    const double cpu0 = process_cpu_seconds();
     BaselineSpec bspec = baseline_spec_for(spec, spec.focal_depths_d);
     auto t0 = Clock::now();
     FRO_ASSIGN_OR_RETURN(AssembledProjection<float> p, assemble_fitting(&bspec, &rep.baseline_note));
@@ -211,6 +221,7 @@ Result<OfflineReport> run_offline(const OfflineCase& c) {
     FRO_ASSIGN_OR_RETURN(rep.baseline.layers, baseline_solve(p, bspec, targets, channels, start, c.options, iterations_s, history));
     rep.baseline_ran = true;
     rep.baseline.peak_rss_bytes = rss.peak_bytes();
+    rep.baseline.cpu_s = process_cpu_seconds() - cpu0;
   }
 
   if (c.measure) {
@@ -231,6 +242,7 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
 
   {  // Ours: the model is built once; each frame renders its targets and warm-starts.
     PeakRssProbe rss;
+    double cpu_frames = 0;
     auto t0 = Clock::now();
     FRO_ASSIGN_OR_RETURN(auto solver, Solver::create(spec, c.options));
     rep.ours.model_s = seconds_since(t0);
@@ -242,8 +254,10 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
     double frame_total = 0, iter_total = 0;
     for (size_t f = 1; f < c.frames.size(); ++f) {
       t0 = Clock::now();
+      const double cpu0 = process_cpu_seconds();
       FRO_ASSIGN_OR_RETURN(SolveResult r, solver->solve(c.frames[f], &prev.layers));
       frame_total += seconds_since(t0);
+      cpu_frames += process_cpu_seconds() - cpu0;
       iter_total += r.summary.solve_s;
       rep.ours.rows = r.summary.rows;
       rep.ours.cols = r.summary.cols;
@@ -255,6 +269,7 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
     rep.solves_per_s = rep.frames_timed / frame_total;
     rep.iteration_solves_per_s = iter_total > 0 ? rep.frames_timed / iter_total : 0;
     rep.ours.layers = std::move(prev.layers);
+    rep.ours.cpu_s = cpu_frames / rep.frames_timed;  // per frame
     solver.reset();
     rep.ours.peak_rss_bytes = rss.peak_bytes();
   }
@@ -276,15 +291,18 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
     std::vector<float> targets = render_baseline_targets(c.frames.front(), spec, bspec, p, channels);
     FRO_ASSIGN_OR_RETURN(std::vector<cv::Mat> start, start_layers(c.frames.front(), spec, c.options));
     FRO_ASSIGN_OR_RETURN(std::vector<cv::Mat> prev, baseline_solve(p, bspec, targets, channels, start, c.options, &unused, nullptr));
-    double frame_total = 0, iter_total = 0;
+    double frame_total = 0, iter_total = 0, cpu_frames = 0;
     for (int f = 1; f <= baseline_frames; ++f) {
       t0 = Clock::now();
+      const double cpu0 = process_cpu_seconds();
       targets = render_baseline_targets(c.frames[static_cast<size_t>(f)], spec, bspec, p, channels);
       double iter = 0;
       FRO_ASSIGN_OR_RETURN(prev, baseline_solve(p, bspec, targets, channels, prev, c.options, &iter, nullptr));
       frame_total += seconds_since(t0);
+      cpu_frames += process_cpu_seconds() - cpu0;
       iter_total += iter;
     }
+    rep.baseline.cpu_s = cpu_frames / baseline_frames;  // per frame
     rep.baseline_frames_timed = baseline_frames;
     rep.baseline.iterations_s = iter_total / baseline_frames;
     rep.baseline.targets_s = (frame_total - iter_total) / baseline_frames;

@@ -55,6 +55,9 @@ Result<Quality> measure_quality(const std::vector<cv::Mat>& layers, const Scene&
 struct SideReport {
   double model_s = 0, iterations_s = 0, targets_s = 0;
   double time_s() const { return model_s + iterations_s; }
+  // Process CPU seconds over the side's whole phase (targets included): on a loaded shared machine
+  // wall times stretch, CPU time much less (cpu_s / threads is what an idle machine would take).
+  double cpu_s = 0;
   std::uint64_t peak_rss_bytes = 0;  // peak resident memory of this side's phase (0: unknown)
   std::string model_name;
   std::int64_t rows = 0, cols = 0, entries = 0;  // entries: baseline matrix non-zeros
@@ -120,6 +123,8 @@ Result<AdaptiveStudy> run_adaptive_study(const std::string& name, const std::vec
                                          const QualityOptions& quality, double warm_tolerance);
 
 // Peak RSS around a phase: resets the kernel's high-water mark (where it can) and reads it after.
+double process_cpu_seconds();
+
 class PeakRssProbe {
  public:
   PeakRssProbe();

@@ -16,6 +16,7 @@
 #include "solver/baseline/bench_scenes.h"
 #include "solver/baseline/harness.h"
 #include "tools/cli/command.h"
+#include "tools/cli/parse.h"
 
 namespace fro {
 namespace {
@@ -28,7 +29,7 @@ double mb(std::uint64_t bytes) { return static_cast<double>(bytes) / (1024.0 * 1
 
 nlohmann::json side_json(const SideReport& s, bool measured) {
   nlohmann::json j = {{"model", s.model_name},     {"model_s", s.model_s},       {"iterations_s", s.iterations_s},
-                      {"targets_s", s.targets_s},  {"time_s", s.time_s()},       {"rows", s.rows},
+                      {"targets_s", s.targets_s},  {"time_s", s.time_s()},       {"cpu_s", s.cpu_s},       {"rows", s.rows},
                       {"cols", s.cols},            {"model_mb", mb(s.model_bytes)}, {"peak_rss_mb", mb(s.peak_rss_bytes)}};
   if (s.entries > 0) j["entries"] = s.entries;
   if (!s.residual_history.empty()) {
@@ -59,6 +60,8 @@ class BenchCommand final : public cli::Command {
     o.option("--baseline-frames", &baseline_frames_, "realtime: warm frames timed for the (slow) baseline");
     o.option("--threads", &threads_, "OpenMP threads for ours (0: the runtime's default); the baseline is single-threaded");
     o.option("--eval-pupil-samples", &eval_samples_, "pupil samples per side for the exact-model quality figures");
+    o.option("--eval-retina", &eval_retina_, "retina WxH for the quality figures (exact model); 'solve' = the solve's");
+    o.flag("--grey", &grey_, "grey (one-channel) scenes instead of colour");
     o.flag("--no-baseline", &no_baseline_, "skip the assembled-matrix baseline");
     o.flag("--no-quality", &no_quality_, "skip the quality figures (exact-model evaluation is slow)");
     o.option("--out", &out_, "also write the JSON to this file (atomically)");
@@ -95,17 +98,26 @@ class BenchCommand final : public cli::Command {
   }
 
   Result<solver::Scene> offline_scene() const {
-    solver::baseline::SceneGeometry g;
+    const solver::baseline::SceneGeometry g = geometry();
     if (scene_ == "rgbd") return solver::baseline::full_field_rgbd(g, 0.4, 1.0);
     if (scene_ == "plane") return solver::baseline::single_plane(g, 0.7);
     if (scene_ == "object") return solver::baseline::object_on_black(g, 0.7, 0.10);
     return InvalidArgument("--scene: expected rgbd|plane|object, got '" + scene_ + "'");
   }
 
-  solver::baseline::QualityOptions quality() const {
+  Result<solver::baseline::QualityOptions> quality() const {
     solver::baseline::QualityOptions q;
     q.pupil_samples = eval_samples_;
+    if (eval_retina_ != "solve") {
+      FRO_ASSIGN_OR_RETURN(auto size, cli::parse_size(eval_retina_, "--eval-retina"));
+      q.retina = optics::ImageSampling{size.first, size.second, 38.0, 19.0};
+    }
     return q;
+  }
+  solver::baseline::SceneGeometry geometry() const {
+    solver::baseline::SceneGeometry g;
+    g.grey = grey_;
+    return g;
   }
 
   nlohmann::json offline_json(const std::string& case_name, const OfflineReport& r, double goal_s, double goal_mb) const {
@@ -140,11 +152,12 @@ class BenchCommand final : public cli::Command {
     if (eval_samples_ < 1 || eval_samples_ > 64) return InvalidArgument("--eval-pupil-samples: must be in [1, 64]");
     nlohmann::json cases = nlohmann::json::array();
     const bool all = case_ == "all";
+    FRO_ASSIGN_OR_RETURN(const solver::baseline::QualityOptions q_options, quality());
 
     std::optional<OfflineReport> fast;
     if (all || case_ == "offline" || case_ == "offline_exact") {
       FRO_ASSIGN_OR_RETURN(solver::Scene scene, offline_scene());
-      solver::baseline::OfflineCase oc{offline_spec(), options(solver::ModelKind::kFast, 100), scene, !no_baseline_, !no_quality_, quality()};
+      solver::baseline::OfflineCase oc{offline_spec(), options(solver::ModelKind::kFast, 100), scene, !no_baseline_, !no_quality_, q_options};
       if (all || case_ == "offline") {
         FRO_ASSIGN_OR_RETURN(OfflineReport r, solver::baseline::run_offline(oc));
         cases.push_back(offline_json("offline", r, 1.5, 1024));
@@ -166,10 +179,9 @@ class BenchCommand final : public cli::Command {
     if (all || case_ == "realtime") {
       solver::ProblemSpec spec = offline_spec();
       spec.retina = {700, 350, 38.0, 19.0};
-      solver::baseline::SceneGeometry g;
-      FRO_ASSIGN_OR_RETURN(auto frames, solver::baseline::moving_object_sequence(g, 1.0, 0.4, 0.10, 0.5, frames_));
+      FRO_ASSIGN_OR_RETURN(auto frames, solver::baseline::moving_object_sequence(geometry(), 1.0, 0.4, 0.10, 0.5, frames_));
       solver::baseline::RealtimeCase rc{spec, options(solver::ModelKind::kFast, 5), std::move(frames), !no_baseline_,
-                                        baseline_frames_, !no_quality_, quality()};
+                                        baseline_frames_, !no_quality_, q_options};
       FRO_ASSIGN_OR_RETURN(RealtimeReport r, solver::baseline::run_realtime(rc));
       const bool q = !no_quality_;
       nlohmann::json j = {{"name", "realtime"},
@@ -192,7 +204,8 @@ class BenchCommand final : public cli::Command {
       }
       cases.push_back(j);
     }
-    return nlohmann::json{{"class", "BENCH"}, {"scene", scene_}, {"threads", threads_}, {"cases", cases}};
+    return nlohmann::json{{"class", "BENCH"}, {"scene", scene_},           {"grey", grey_},
+                          {"threads", threads_}, {"eval_retina", eval_retina_}, {"cases", cases}};
   }
 
   Result<nlohmann::json> adaptive_cases() const {
@@ -200,7 +213,8 @@ class BenchCommand final : public cli::Command {
     if (iterations_ < 1) return InvalidArgument("--iterations: must be >= 1");
     FRO_ASSIGN_OR_RETURN(solver::ModelKind model, solver::parse_model_kind(model_));
     solver::ProblemSpec spec = offline_spec();
-    solver::baseline::SceneGeometry g;
+    solver::baseline::SceneGeometry g = geometry();
+    FRO_ASSIGN_OR_RETURN(const solver::baseline::QualityOptions q_options, quality());
     if (adaptive_size_ == "half") {
       spec.stack = optics::LayerStack::with_depths({1.0, 0.4}, {350, 175, 38.0, 19.0});
       spec.retina = {600, 300, 38.0, 19.0};
@@ -219,7 +233,7 @@ class BenchCommand final : public cli::Command {
     nlohmann::json cases = nlohmann::json::array();
     for (const auto& [scene_name, frames] : scenes) {
       FRO_ASSIGN_OR_RETURN(solver::baseline::AdaptiveStudy st,
-                           solver::baseline::run_adaptive_study(scene_name, frames, spec, o, {}, quality(), 2e-3));
+                           solver::baseline::run_adaptive_study(scene_name, frames, spec, o, {}, q_options, 2e-3));
       const double loss = st.full_quality.worst_gaze_fpsnr_db - st.adaptive_quality.worst_gaze_fpsnr_db;
       cases.push_back({{"name", "adaptive:" + scene_name},
                        {"frames", st.frames},
@@ -286,9 +300,9 @@ class BenchCommand final : public cli::Command {
     return os.str();
   }
 
-  std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact";
+  std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
-  bool no_baseline_ = false, no_quality_ = false;
+  bool no_baseline_ = false, no_quality_ = false, grey_ = false;
 };
 
 }  // namespace
