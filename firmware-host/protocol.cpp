@@ -123,61 +123,68 @@ constexpr TypeName kTypeNames[] = {
     {MessageType::kNack, "NACK"},
 };
 
-// What scan() found at the start of a buffer.
+// What scan() found at the start of a buffer. The message is formatted only when asked for:
+// the stream reader scans once per skipped garbage byte.
 enum class ScanKind { kFrame, kNeedMore, kBad };
+enum class ScanReason { kNone, kSync0, kSync1, kVersion, kShortHeader, kLength, kShortFrame, kCrc };
 struct Scan {
   ScanKind kind = ScanKind::kNeedMore;
-  size_t frame_size = 0;  // kFrame
-  Status error;           // kBad and kNeedMore (for decode_frame's message)
-  bool crc_error = false;
+  ScanReason reason = ScanReason::kNone;
+  size_t frame_size = 0;  // kFrame; the expected size for kShortFrame
+  size_t have = 0;        // bytes available
+  unsigned value = 0;     // the offending byte, version or length
+  uint16_t sent_crc = 0, computed_crc = 0;
 };
+
+Status scan_error(const Scan& s) {
+  char text[128];
+  switch (s.reason) {
+    case ScanReason::kNone: return Status::Ok();
+    case ScanReason::kSync0: return ParseError("frame: bad sync byte " + hex_byte(s.value) + " at offset 0 (expected 0xa5)");
+    case ScanReason::kSync1: return ParseError("frame: bad sync byte " + hex_byte(s.value) + " at offset 1 (expected 0x5a)");
+    case ScanReason::kVersion:
+      return ParseError("frame: unsupported frame version " + std::to_string(s.value) + " (this host speaks " +
+                        std::to_string(kFrameVersion) + ")");
+    case ScanReason::kShortHeader:
+      return ParseError("frame: truncated: " + std::to_string(s.have) + " bytes, a header takes " + std::to_string(kHeaderSize));
+    case ScanReason::kLength:
+      return ParseError("frame: payload length " + std::to_string(s.value) + " over the limit of " + std::to_string(kMaxPayload));
+    case ScanReason::kShortFrame:
+      return ParseError("frame: truncated: " + std::to_string(s.have) + " bytes of a " + std::to_string(s.frame_size) + "-byte frame");
+    case ScanReason::kCrc:
+      std::snprintf(text, sizeof text, "frame: CRC mismatch: frame says 0x%04x, bytes give 0x%04x", s.sent_crc, s.computed_crc);
+      return ParseError(text);
+  }
+  return InternalError("frame: unknown scan result");
+}
 
 Scan scan(std::span<const uint8_t> b) {
   Scan s;
-  if (b.size() >= 1 && b[0] != kSync0) {
+  s.have = b.size();
+  auto bad = [&s](ScanReason reason, unsigned value) {
     s.kind = ScanKind::kBad;
-    s.error = ParseError("frame: bad sync byte " + hex_byte(b[0]) + " at offset 0 (expected 0xa5)");
+    s.reason = reason;
+    s.value = value;
     return s;
-  }
-  if (b.size() >= 2 && b[1] != kSync1) {
-    s.kind = ScanKind::kBad;
-    s.error = ParseError("frame: bad sync byte " + hex_byte(b[1]) + " at offset 1 (expected 0x5a)");
-    return s;
-  }
-  if (b.size() >= 3 && b[2] != kFrameVersion) {
-    s.kind = ScanKind::kBad;
-    s.error = ParseError("frame: unsupported frame version " + std::to_string(b[2]) + " (this host speaks " +
-                         std::to_string(kFrameVersion) + ")");
-    return s;
-  }
+  };
+  if (b.size() >= 1 && b[0] != kSync0) return bad(ScanReason::kSync0, b[0]);
+  if (b.size() >= 2 && b[1] != kSync1) return bad(ScanReason::kSync1, b[1]);
+  if (b.size() >= 3 && b[2] != kFrameVersion) return bad(ScanReason::kVersion, b[2]);
   if (b.size() < kHeaderSize) {
-    s.error = ParseError("frame: truncated: " + std::to_string(b.size()) + " bytes, a header takes " +
-                         std::to_string(kHeaderSize));
+    s.reason = ScanReason::kShortHeader;
     return s;
   }
   const size_t length = b[6] | (static_cast<size_t>(b[7]) << 8);
-  if (length > kMaxPayload) {
-    s.kind = ScanKind::kBad;
-    s.error = ParseError("frame: payload length " + std::to_string(length) + " over the limit of " +
-                         std::to_string(kMaxPayload));
-    return s;
-  }
+  if (length > kMaxPayload) return bad(ScanReason::kLength, static_cast<unsigned>(length));
   const size_t total = kHeaderSize + length + kCrcSize;
   if (b.size() < total) {
-    s.error = ParseError("frame: truncated: " + std::to_string(b.size()) + " bytes of a " + std::to_string(total) +
-                         "-byte frame");
+    s.reason = ScanReason::kShortFrame;
+    s.frame_size = total;
     return s;
   }
-  const uint16_t sent = static_cast<uint16_t>(b[total - 2] | (b[total - 1] << 8));
-  const uint16_t computed = crc16_ccitt(b.subspan(2, total - 2 - kCrcSize));
-  if (sent != computed) {
-    s.kind = ScanKind::kBad;
-    s.crc_error = true;
-    char text[96];
-    std::snprintf(text, sizeof text, "frame: CRC mismatch: frame says 0x%04x, bytes give 0x%04x", sent, computed);
-    s.error = ParseError(text);
-    return s;
-  }
+  s.sent_crc = static_cast<uint16_t>(b[total - 2] | (b[total - 1] << 8));
+  s.computed_crc = crc16_ccitt(b.subspan(2, total - 2 - kCrcSize));
+  if (s.sent_crc != s.computed_crc) return bad(ScanReason::kCrc, 0);
   s.kind = ScanKind::kFrame;
   s.frame_size = total;
   return s;
@@ -249,7 +256,7 @@ std::vector<uint8_t> encode_frame(const Frame& frame) {
 Result<DecodedFrame> decode_frame(std::span<const uint8_t> bytes) {
   if (bytes.empty()) return ParseError("frame: empty input");
   Scan s = scan(bytes);
-  if (s.kind != ScanKind::kFrame) return s.error;
+  if (s.kind != ScanKind::kFrame) return scan_error(s);
   return DecodedFrame{frame_from(bytes, s.frame_size), s.frame_size};
 }
 
@@ -258,6 +265,7 @@ void FrameReader::push(std::span<const uint8_t> bytes) { buffer_.insert(buffer_.
 std::optional<Frame> FrameReader::next() {
   size_t start = 0;
   std::optional<Frame> found;
+  std::optional<Scan> last_bad;  // formatted once, below, not once per skipped byte
   while (start < buffer_.size()) {
     const auto view = std::span<const uint8_t>(buffer_).subspan(start);
     Scan s = scan(view);
@@ -270,16 +278,17 @@ std::optional<Frame> FrameReader::next() {
     }
     // A bad byte at the front: drop it and look for the next sync. Errors are counted once per
     // frame-shaped failure (CRC, header); plain garbage bytes only add to skipped_bytes.
-    if (s.crc_error) {
+    if (s.reason == ScanReason::kCrc) {
       ++stats_.crc_errors;
-    } else if (view.size() >= 3 && view[0] == kSync0 && view[1] == kSync1) {
+    } else if (s.reason == ScanReason::kVersion || s.reason == ScanReason::kLength) {
       ++stats_.header_errors;
     }
-    last_error_ = s.error;
+    last_bad = s;
     ++stats_.skipped_bytes;
     ++start;
   }
   buffer_.erase(buffer_.begin(), buffer_.begin() + static_cast<std::ptrdiff_t>(start));
+  if (last_bad) last_error_ = scan_error(*last_bad);
   return found;
 }
 
