@@ -123,6 +123,34 @@ void BM_Adjoint(benchmark::State& state) {
   report(state, m, c);
 }
 
+// The realtime case (issue 4's goal): retina 700x350, 35 views, step weights, 5 iterations, the
+// model built once (Solver), each frame rendering its targets and warm-starting from the last.
+void BM_RealtimeSolve(benchmark::State& state) {
+  ProblemSpec s = spec_for(1);
+  s.retina = {700, 350, 38, 19};
+  SolveOptions o;
+  o.iterations = 5;
+  o.model = state.range(0) ? ModelKind::kFast : ModelKind::kExact;
+  auto solver = Solver::create(s, o);
+  if (!solver.ok()) {
+    state.SkipWithError(solver.status().to_string().c_str());
+    return;
+  }
+  const Scene scene = picture(700, 350);
+  auto first = (*solver)->solve(scene);
+  std::vector<cv::Mat> layers = first->layers;
+  double iter_s = 0;
+  for (auto _ : state) {
+    auto r = (*solver)->solve(scene, &layers);
+    layers = r->layers;
+    iter_s += r->summary.solve_s;
+  }
+  state.counters["model_setup_s"] = (*solver)->model()->setup_seconds();
+  state.counters["iterations_s"] = iter_s / state.iterations();
+  state.counters["rows"] = static_cast<double>((*solver)->model()->rows());
+}
+BENCHMARK(BM_RealtimeSolve)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 // args: {size divisor, 0 exact / 1 fast}
 BENCHMARK(BM_Apply)->ArgsProduct({{2, 1}, {0, 1}})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Adjoint)->ArgsProduct({{2, 1}, {0, 1}})->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -16,7 +16,9 @@ namespace fro::solver {
 
 struct ContrastOptions {
   double focus_min_d = 0.0, focus_max_d = 2.0, focus_step_d = 0.05;
-  double band_min_cpd = 2.0, band_max_cpd = 4.0;  // the band whose amplitude is compared
+  // The band whose amplitude is compared. 1-2 cpd: the band where two layers 1.2 D apart can
+  // still form a focus cue with a 4 mm pupil radius (docs/REPRODUCTION.md measures 2-4 cpd too).
+  double band_min_cpd = 1.0, band_max_cpd = 2.0;
   double window_deg = 8.0;                        // central square window around the gaze axis
   int pupil_samples = 11;
   // Depth of the target plane; NaN: the scene's nearest plane.

@@ -102,7 +102,7 @@ class ContrastCommand final : public cli::Command {
     return j;
   }
 
-  std::string scene_, layers_, out_, gazes_ = "0", range_ = "0:2:0.05", band_ = "2,4", target_;
+  std::string scene_, layers_, out_, gazes_ = "0", range_ = "0:2:0.05", band_ = "1,2", target_;
   solver_cli::RigFlags rig_;
   double window_ = 8.0;
   int samples_ = 11;

@@ -106,9 +106,11 @@ class SolveCommand final : public cli::Command {
     }
     FRO_RETURN_IF_ERROR(solver::validate(opt));
     spec.focal_depths_d = solver::resolve_focal_depths(spec, &scene);
+    const double cpu0 = solver_cli::cpu_seconds();
     FRO_ASSIGN_OR_RETURN(solver::SolveResult res, solver::solve(scene, spec, opt));
+    const double solve_cpu_s = solver_cli::cpu_seconds() - cpu0;
     FRO_RETURN_IF_ERROR(solver::write_layers(out_, res.layers));
-    nlohmann::json j = {{"class", "SOLVE"}, {"out", out_}, {"time_s", res.summary.time_s}};
+    nlohmann::json j = {{"class", "SOLVE"}, {"out", out_}, {"time_s", res.summary.time_s}, {"cpu_s", solve_cpu_s}};
     nlohmann::json paths = nlohmann::json::array();
     for (size_t k = 0; k < res.layers.size(); ++k)
       paths.push_back((std::filesystem::path(out_) / ("layer_" + std::to_string(k) + ".png")).string());

@@ -21,6 +21,13 @@ inline double peak_rss_mb() {
   return static_cast<double>(ru.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
 }
 
+// User + system CPU seconds of this process so far (on a shared machine, steadier than wall time).
+inline double cpu_seconds() {
+  struct rusage ru {};
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_utime.tv_sec + ru.ru_stime.tv_sec + 1e-6 * (ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+}
+
 // --rig FILE: a solution.json (its "problem"), or {"rig":{"layers":[{"depth_d":..,"res":[W,H],
 // "fov_deg":[x,y]}]}, "eye":{...}, "retina":{...}} with eye and retina optional.
 inline Result<solver::ProblemSpec> apply_rig_file(const std::string& path, solver::ProblemSpec base) {
