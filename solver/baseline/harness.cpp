@@ -27,30 +27,6 @@ WeightModel weight_model_of(WeightKind k) {
   return WeightModel::kStep;
 }
 
-// The baseline's targets: every row's retinal pixel, rendered by the solver's target renderer (the
-// same rays and scene compositing as ours), planar by channel: out[c * rows + r].
-std::vector<float> render_baseline_targets(const Scene& scene, const ProblemSpec& spec, const BaselineSpec& bspec,
-                                           const AssembledProjection<float>& p, int channels) {
-  const std::int64_t rows = static_cast<std::int64_t>(p.rows.size());
-  std::vector<float> out(static_cast<size_t>(rows) * channels);
-  const auto fov = detail::rig_fov(spec.stack);
-  std::int64_t r0 = 0;
-  while (r0 < rows) {
-    const int view = p.rows[static_cast<size_t>(r0)].view;
-    std::int64_t r1 = r0;
-    std::vector<std::int32_t> pixels;
-    while (r1 < rows && p.rows[static_cast<size_t>(r1)].view == view) pixels.push_back(p.rows[static_cast<size_t>(r1++)].pixel);
-    const View v = eye_view(bspec.viewer, view_gaze(bspec, view), view_focus_d(bspec, view), bspec.pupil_samples_per_side);
-    std::vector<float> planar(pixels.size() * static_cast<size_t>(channels));
-    detail::render_scene_pixels(scene, fov, v, bspec.retina, pixels, channels, planar.data());
-    for (int c = 0; c < channels; ++c)
-      std::copy(planar.begin() + static_cast<std::ptrdiff_t>(c * pixels.size()),
-                planar.begin() + static_cast<std::ptrdiff_t>((c + 1) * pixels.size()), out.begin() + c * rows + r0);
-    r0 = r1;
-  }
-  return out;
-}
-
 // The start both sides share: linear blending unless the options ask for a flat start.
 Result<std::vector<cv::Mat>> start_layers(const Scene& scene, const ProblemSpec& spec, const SolveOptions& o) {
   if (o.start == StartKind::kZero || o.start == StartKind::kHalf) {
@@ -126,6 +102,30 @@ std::uint64_t PeakRssProbe::peak_bytes() const {
   if (!reset_ok_) return 0;
   auto p = peak_rss_bytes();
   return p.ok() ? *p : 0;
+}
+
+// The baseline's targets: every row's retinal pixel, rendered by the solver's target renderer (the
+// same rays and scene compositing as ours), planar by channel: out[c * rows + r].
+std::vector<float> render_baseline_targets(const Scene& scene, const ProblemSpec& spec, const BaselineSpec& bspec,
+                                           const AssembledProjection<float>& p, int channels) {
+  const std::int64_t rows = static_cast<std::int64_t>(p.rows.size());
+  std::vector<float> out(static_cast<size_t>(rows) * channels);
+  const auto fov = detail::rig_fov(spec.stack);
+  std::int64_t r0 = 0;
+  while (r0 < rows) {
+    const int view = p.rows[static_cast<size_t>(r0)].view;
+    std::int64_t r1 = r0;
+    std::vector<std::int32_t> pixels;
+    while (r1 < rows && p.rows[static_cast<size_t>(r1)].view == view) pixels.push_back(p.rows[static_cast<size_t>(r1++)].pixel);
+    const View v = eye_view(bspec.viewer, view_gaze(bspec, view), view_focus_d(bspec, view), bspec.pupil_samples_per_side);
+    std::vector<float> planar(pixels.size() * static_cast<size_t>(channels));
+    detail::render_scene_pixels(scene, fov, v, bspec.retina, pixels, channels, planar.data());
+    for (int c = 0; c < channels; ++c)
+      std::copy(planar.begin() + static_cast<std::ptrdiff_t>(c * pixels.size()),
+                planar.begin() + static_cast<std::ptrdiff_t>((c + 1) * pixels.size()), out.begin() + c * rows + r0);
+    r0 = r1;
+  }
+  return out;
 }
 
 BaselineSpec baseline_spec_for(const ProblemSpec& spec, const std::vector<double>& focal_depths_d) {

@@ -32,6 +32,11 @@ namespace fro::solver::baseline {
 // The baseline's problem for a solver problem: same layers, eye, retina, views, samples, weights.
 BaselineSpec baseline_spec_for(const ProblemSpec& spec, const std::vector<double>& focal_depths_d);
 
+// The baseline's right-hand side: every matrix row's retinal pixel rendered by the solver's target
+// renderer (the same rays and compositing as ours), planar by channel: out[c * rows + r].
+std::vector<float> render_baseline_targets(const Scene& scene, const ProblemSpec& spec, const BaselineSpec& bspec,
+                                           const AssembledProjection<float>& p, int channels);
+
 // How quality is measured: the exact model (rays, bilinear taps) at `pupil_samples` per side, over
 // spec's gazes and focal depths; the contrast peak at `contrast_gazes` (empty: skipped).
 struct QualityOptions {
