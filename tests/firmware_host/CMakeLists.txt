@@ -16,8 +16,10 @@ if(FRO_UMOCKDEV_WRAPPER)
   set(_fro_umockdev_tmp ${CMAKE_CURRENT_BINARY_DIR}/umockdev-tmp)
   file(MAKE_DIRECTORY ${_fro_umockdev_tmp})
   add_test(NAME firmware_host.usb_umockdev COMMAND ${FRO_UMOCKDEV_WRAPPER} $<TARGET_FILE:test_firmware_host_usb>)
+  # umockdev-wrapper preloads its library ahead of the ASan runtime; ASan then refuses to start
+  # unless told that the order is fine.
   set_tests_properties(firmware_host.usb_umockdev PROPERTIES
-    ENVIRONMENT "TMPDIR=${_fro_umockdev_tmp}"
+    ENVIRONMENT "TMPDIR=${_fro_umockdev_tmp};ASAN_OPTIONS=verify_asan_link_order=0"
     LABELS "firmware_host;umockdev;threads"
     TIMEOUT 120)
 else()
