@@ -3,6 +3,7 @@
 // umockdev-wrapper (tests/firmware_host/CMakeLists.txt does); elsewhere every test skips, saying why.
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <thread>
 
 #include "firmware-host/rig_device.h"
@@ -132,6 +133,33 @@ TEST_F(UsbUmockdev, UnplugMidMoveReconnectsAfterReplugAndReReadsState) {
   EXPECT_LT((*dev)->last_status().position_deg, 50.0);
   Result<firmware::MoveReport> again = (*dev)->move_to(2.0);
   ASSERT_TRUE(again.ok()) << again.status().to_string();
+}
+
+TEST_F(UsbUmockdev, TheTrueAngleCanBeReadFromAnotherThreadDuringAMove) {
+  // What the sim camera does: it samples the stage's true angle on its own thread while the
+  // host moves the stage over USB (umockdev's thread runs the firmware).
+  Result<std::unique_ptr<RigDevice>> dev = open();
+  ASSERT_TRUE(dev.ok()) << dev.status().to_string();
+  ASSERT_TRUE((*dev)->home().ok());
+  std::atomic<bool> done{false};
+  std::atomic<int> samples{0}, backwards{0};
+  std::thread camera([&] {
+    double last = fw_->true_mechanical_angle_deg();
+    while (!done.load()) {
+      const double now = fw_->true_mechanical_angle_deg();
+      if (now < last - 1e-9) backwards.fetch_add(1);
+      last = now;
+      samples.fetch_add(1);
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+  });
+  Result<firmware::MoveReport> move = (*dev)->move_to(20.0);
+  done = true;
+  camera.join();
+  ASSERT_TRUE(move.ok()) << move.status().to_string();
+  EXPECT_GT(samples.load(), 10);
+  EXPECT_EQ(backwards.load(), 0);  // a move in + never reads as turning back
+  EXPECT_NEAR(fw_->true_mechanical_angle_deg(), 20.0 - 0.01, 1e-9);
 }
 
 }  // namespace
