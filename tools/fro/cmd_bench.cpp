@@ -54,7 +54,7 @@ class BenchCommand final : public cli::Command {
     o.option("--case", &case_, "offline | offline_exact | realtime | adaptive | all (all = the first three)");
     o.option("--adaptive-size", &adaptive_size_, "adaptive: half (layers 350x175, retina 600x300) | full (the offline geometry)");
     o.option("--model", &model_, "adaptive: exact | fast");
-    o.option("--iterations", &iterations_, "adaptive: SART iterations");
+    o.option("--iterations", &iterations_, "adaptive: SART iterations (default 30); numerics: default 1000");
     o.option("--scene", &scene_, "offline scene: rgbd (full-field RGB-D, 0.4-1.0 D) | plane (0.7 D) | object (10 % on black)");
     o.option("--frames", &frames_, "realtime: frames of the moving scene (the first only seeds the warm start)");
     o.option("--baseline-frames", &baseline_frames_, "realtime: warm frames timed for the (slow) baseline");
@@ -144,9 +144,11 @@ class BenchCommand final : public cli::Command {
   }
 
   Result<nlohmann::json> compute() {
-    if (case_ != "offline" && case_ != "offline_exact" && case_ != "realtime" && case_ != "adaptive" && case_ != "all")
-      return InvalidArgument("--case: expected offline|offline_exact|realtime|adaptive|all, got '" + case_ + "'");
+    if (case_ != "offline" && case_ != "offline_exact" && case_ != "realtime" && case_ != "adaptive" && case_ != "numerics" &&
+        case_ != "all")
+      return InvalidArgument("--case: expected offline|offline_exact|realtime|adaptive|numerics|all, got '" + case_ + "'");
     if (case_ == "adaptive") return adaptive_cases();
+    if (case_ == "numerics") return numerics_case();
     if (frames_ < 2) return InvalidArgument("--frames: needs at least 2 (the first seeds the warm start), got " + std::to_string(frames_));
     if (baseline_frames_ < 1) return InvalidArgument("--baseline-frames: must be >= 1");
     if (eval_samples_ < 1 || eval_samples_ > 64) return InvalidArgument("--eval-pupil-samples: must be in [1, 64]");
@@ -254,9 +256,63 @@ class BenchCommand final : public cli::Command {
                           {"iterations", iterations_}, {"cases", cases}};
   }
 
+  // Float against double over --iterations SART iterations (default 1000 here), on the assembled
+  // baseline (which has both) and on our float solver against the baseline's double; and our result
+  // twice with the same thread count. At 1/4 of the offline size (layers 175x88, retina 300x150).
+  Result<nlohmann::json> numerics_case() const {
+    namespace bl = solver::baseline;
+    const int iterations = iterations_ == 30 ? 1000 : iterations_;
+    solver::ProblemSpec spec = offline_spec();
+    spec.stack = optics::LayerStack::with_depths({1.0, 0.4}, {175, 88, 38.0, 19.0});
+    spec.retina = {300, 150, 38.0, 19.0};
+    bl::SceneGeometry g{175, 88, {38.0, 19.0}, true, 1};
+    FRO_ASSIGN_OR_RETURN(solver::Scene scene, bl::full_field_rgbd(g, 0.4, 1.0, 8));
+    const bl::BaselineSpec bspec = bl::baseline_spec_for(spec, spec.focal_depths_d);
+    FRO_ASSIGN_OR_RETURN(auto pf, bl::assemble_projection<float>(bspec));
+    FRO_ASSIGN_OR_RETURN(auto pd, bl::assemble_projection<double>(bspec));
+    const std::vector<float> targets = bl::render_baseline_targets(scene, spec, bspec, pf, 1);
+    FRO_ASSIGN_OR_RETURN(std::vector<cv::Mat> start, solver::linear_blend(scene, spec.stack));
+    FRO_ASSIGN_OR_RETURN(Eigen::VectorXf lf, bl::pack_layers<float>(bspec, start, 0));
+    Eigen::VectorXd ld = lf.cast<double>();
+    const Eigen::VectorXf bf = Eigen::Map<const Eigen::VectorXf>(targets.data(), pf.matrix.rows());
+    const Eigen::VectorXd bd = bf.cast<double>();
+    bl::SartOptions so;
+    so.iterations = iterations;
+    so.relaxation = 1.0;
+    FRO_ASSIGN_OR_RETURN(auto sf, bl::sart_solve<float>(pf, bf, so, &lf));
+    FRO_ASSIGN_OR_RETURN(auto sd, bl::sart_solve<double>(pd, bd, so, &ld));
+    const Eigen::VectorXd diff = lf.cast<double>() - ld;
+    // Ours (float, exact model, SART, same start and targets' rays) against the baseline's double.
+    solver::SolveOptions o = options(solver::ModelKind::kExact, iterations);
+    o.start = solver::StartKind::kBlend;
+    FRO_ASSIGN_OR_RETURN(auto first, solver::solve(scene, spec, o));
+    FRO_ASSIGN_OR_RETURN(auto second, solver::solve(scene, spec, o));
+    FRO_ASSIGN_OR_RETURN(Eigen::VectorXf ours, bl::pack_layers<float>(bspec, first.layers, 0));
+    FRO_ASSIGN_OR_RETURN(Eigen::VectorXf again, bl::pack_layers<float>(bspec, second.layers, 0));
+    const Eigen::VectorXd ours_diff = ours.cast<double>() - ld;
+    const auto rms = [](const Eigen::VectorXd& v) { return std::sqrt(v.squaredNorm() / static_cast<double>(v.size())); };
+    nlohmann::json j = {{"name", "numerics"},
+                        {"iterations", iterations},
+                        {"size", "layers 175x88 at 1.0/0.4 D, retina 300x150, 5 focal x 7 gazes, 11x11, step, grey RGB-D scene"},
+                        {"baseline_float_vs_double_max_abs", diff.cwiseAbs().maxCoeff()},
+                        {"baseline_float_vs_double_rms", rms(diff)},
+                        {"baseline_float_residual_last", sf.residual_rms.back()},
+                        {"baseline_double_residual_last", sd.residual_rms.back()},
+                        {"ours_float_vs_baseline_double_max_abs", ours_diff.cwiseAbs().maxCoeff()},
+                        {"ours_float_vs_baseline_double_rms", rms(ours_diff)},
+                        {"ours_residual_last", first.summary.residual_history.back()},
+                        {"threads", threads_},
+                        {"ours_identical_run_to_run", ours == again},
+                        {"ours_run_to_run_max_abs", (ours - again).cwiseAbs().maxCoeff()}};
+    for (int it : {10, 100, 1000})
+      if (it <= iterations) j["residual_float_vs_double_at_" + std::to_string(it)] = {sf.residual_rms[static_cast<size_t>(it)], sd.residual_rms[static_cast<size_t>(it)]};
+    return nlohmann::json{{"class", "BENCH"}, {"case", "numerics"}, {"cases", nlohmann::json::array({j})}};
+  }
+
   static std::string human(const nlohmann::json& j) {
     std::ostringstream os;
     char line[320];
+    if (j.contains("case") && j["case"] == "numerics") return j["cases"][0].dump(2);
     if (j.contains("case") && j["case"] == "adaptive") {
       for (const auto& c : j["cases"]) {
         std::snprintf(line, sizeof line, "%-32s full %7.2f s %6.2f dB   adaptive %7.2f s %6.2f dB   speedup %5.2fx  loss %+.2f dB\n",
