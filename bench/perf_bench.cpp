@@ -1,0 +1,131 @@
+// Forward-model products and solver iterations (issue 3). Sizes: "offline" is the paper's case
+// (2 layers 700x350, retina 1200x600, 7 gazes x 5 focal depths, step weights, 11x11 pupil
+// samples); "half" halves every image side. The fast model's error against exact is reported as the
+// counter rel_rms_vs_exact (RMS of P_fast x - P_exact x over RMS of P_exact x, x = linear blending of
+// the Fig. 4 scene).
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <memory>
+#include <random>
+
+#include <opencv2/imgproc.hpp>
+
+#include "solver/forward_model.h"
+#include "solver/problem.h"
+#include "solver/scene.h"
+#include "solver/solve.h"
+#include "solver/targets.h"
+
+namespace fro::solver {
+namespace {
+
+ProblemSpec spec_for(int scale_div) {
+  ProblemSpec s;
+  s.stack = optics::LayerStack::with_depths({1.6, 0.4}, {700 / scale_div, 350 / scale_div, 38, 19});
+  s.retina = {1200 / scale_div, 600 / scale_div, 38, 19};
+  s.focal_depths_d = {0.4, 0.7, 1.0, 1.3, 1.6};
+  s.weights = WeightKind::kStep;
+  return s;
+}
+
+ModelSetup setup_for(const ProblemSpec& s) {
+  ModelSetup m;
+  m.stack = s.stack;
+  m.retina = s.retina;
+  for (double f : s.focal_depths_d)
+    for (const auto& g : s.gazes) m.views.push_back(eye_view(s.eye, g, f, s.pupil_samples));
+  const auto w = retinal_weights(s.retina, s.weights, s.weight_params);
+  for (size_t i = 0; i < w.size(); ++i)
+    if (w[i] > 0) m.kept_rows.push_back(static_cast<std::int32_t>(i));
+  m.precompute_budget_bytes = std::uint64_t{4} << 30;
+  return m;
+}
+
+// A Fig. 4-like picture: stationary texture, full range.
+Scene picture(int w, int h) {
+  cv::Mat img(h, w, CV_32FC1);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(0, 1);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) img.at<float>(r, c) = u(rng);
+  cv::Mat b;
+  cv::GaussianBlur(img, b, cv::Size(0, 0), 1.2);
+  cv::normalize(b, b, 0, 1, cv::NORM_MINMAX);
+  b = cv::min(cv::max(b, 0.0), 1.0);  // normalize may leave -1e-8
+  return Scene::single_plane(b, 1.0);
+}
+
+struct Case {
+  std::unique_ptr<ForwardModel> exact, fast;
+  std::vector<float> x, y_exact;
+};
+
+Case& get_case(int scale_div) {
+  static std::map<int, Case> cases;
+  auto it = cases.find(scale_div);
+  if (it != cases.end()) return it->second;
+  Case c;
+  const ProblemSpec s = spec_for(scale_div);
+  auto exact = make_forward_model(ModelKind::kExact, setup_for(s));
+  auto fast = make_forward_model(ModelKind::kFast, setup_for(s));
+  auto blended = linear_blend(picture(700, 350), s.stack);
+  for (const Status& st : {exact.status(), fast.status(), blended.status()})
+    if (!st.ok()) {
+      std::fprintf(stderr, "bench_solver: %s\n", st.to_string().c_str());
+      std::abort();
+    }
+  c.exact = std::move(*exact);
+  c.fast = std::move(*fast);
+  auto layers = std::move(*blended);
+  c.x.resize(c.exact->cols());
+  detail::pack_channel(layers, 0, s.stack, c.x.data());
+  c.y_exact.resize(c.exact->rows());
+  c.exact->apply(c.x.data(), c.y_exact.data());
+  return cases.emplace(scale_div, std::move(c)).first->second;
+}
+
+void report(benchmark::State& state, const ForwardModel& m, const Case& c) {
+  state.counters["rows"] = static_cast<double>(m.rows());
+  state.counters["model_mb"] = static_cast<double>(m.memory_bytes()) / (1 << 20);
+  state.counters["setup_s"] = m.setup_seconds();
+  if (&m == c.fast.get()) {
+    std::vector<float> y(m.rows());
+    m.apply(c.x.data(), y.data());
+    double se = 0, ss = 0;
+    for (size_t i = 0; i < y.size(); ++i) se += (y[i] - c.y_exact[i]) * (y[i] - c.y_exact[i]), ss += c.y_exact[i] * c.y_exact[i];
+    state.counters["rel_rms_vs_exact"] = std::sqrt(se / ss);
+  }
+}
+
+void BM_Apply(benchmark::State& state) {
+  Case& c = get_case(static_cast<int>(state.range(0)));
+  const ForwardModel& m = state.range(1) ? *c.fast : *c.exact;
+  std::vector<float> y(m.rows());
+  for (auto _ : state) {
+    m.apply(c.x.data(), y.data());
+    benchmark::DoNotOptimize(y.data());
+  }
+  report(state, m, c);
+}
+
+void BM_Adjoint(benchmark::State& state) {
+  Case& c = get_case(static_cast<int>(state.range(0)));
+  const ForwardModel& m = state.range(1) ? *c.fast : *c.exact;
+  std::vector<float> x(m.cols());
+  for (auto _ : state) {
+    m.adjoint(c.y_exact.data(), x.data());
+    benchmark::DoNotOptimize(x.data());
+  }
+  report(state, m, c);
+}
+
+// args: {size divisor, 0 exact / 1 fast}
+BENCHMARK(BM_Apply)->ArgsProduct({{2, 1}, {0, 1}})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Adjoint)->ArgsProduct({{2, 1}, {0, 1}})->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+}  // namespace fro::solver
