@@ -281,7 +281,7 @@ Status OutputPipeline::process_frame(const std::vector<cv::Mat>& layers, uint64_
   const int tasks = static_cast<int>(layers.size()) * kBandsPerLayer;
 #ifdef _OPENMP
   const int threads = options_.threads > 0 ? options_.threads : omp_get_max_threads();
-#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads) if (threads > 1)
 #endif
   for (int t = 0; t < tasks; ++t) {
     const size_t layer = static_cast<size_t>(t / kBandsPerLayer);

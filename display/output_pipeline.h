@@ -28,7 +28,10 @@ struct OutputPipelineOptions {
   std::vector<PanelOutputConfig> panels;  // one per layer, in layer order
   TransferFunction transfer = TransferFunction::kSrgb;
   DitherMode dither = DitherMode::kNone;
-  int threads = 0;  // OpenMP threads for a frame; 0: OpenMP's default
+  // OpenMP threads for a frame (0: OpenMP's default). One by default: on the shared 2-core dev
+  // machine two threads ran 2.4x slower in wall time, OpenMP's spinning barriers competing with
+  // every other process (docs/BENCHMARKS.md); give more where cores are free.
+  int threads = 1;
 };
 Status validate(const OutputPipelineOptions& options);
 

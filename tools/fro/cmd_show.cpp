@@ -46,6 +46,7 @@ class ShowCommand final : public cli::Command {
     o.option("--frames", &frames_, "Present the frame this many times, paced at --rate-hz (measures the stream)");
     o.option("--rate-hz", &rate_hz_, "Display slot rate for pacing and missed-frame counting");
     o.option("--hold-s", &hold_s_, "Keep the last frame on the panels this long before exiting");
+    o.option("--threads", &threads_, "OpenMP threads for align+encode (0: OpenMP's default)");
     o.option("--sim", &sim_spec_, "The simulated rig behind sim:N panels (sim/rig.h spec, e.g. sim:seed=3)");
   }
 
@@ -165,6 +166,7 @@ class ShowCommand final : public cli::Command {
     for (size_t j = 0; j < panels_.size(); ++j) po.panels.push_back({group.panel(j).size(), mirrored[j], false, alignment.layers[j]});
     po.transfer = tf;
     po.dither = dither;
+    po.threads = threads_;
     FRO_ASSIGN_OR_RETURN(display::OutputPipeline pipeline, display::OutputPipeline::create(po));
 
     std::vector<cv::Size> sizes;
@@ -203,6 +205,7 @@ class ShowCommand final : public cli::Command {
         {"mirror_x", mirrored},
         {"transfer", display::transfer_function_name(tf)},
         {"dither", display::dither_mode_name(dither)},
+        {"threads", threads_},
         {"frames", st.frames},
         {"missed", st.missed},
         {"rate_hz", rate_hz_},
@@ -222,7 +225,7 @@ class ShowCommand final : public cli::Command {
 
   std::vector<std::string> panels_;
   std::string layers_dir_, pattern_, channel_, at_, calibration_, mirror_x_, transfer_ = "srgb", dither_ = "none", sim_spec_ = "sim";
-  int pattern_layer_ = -1, frames_ = 1;
+  int pattern_layer_ = -1, frames_ = 1, threads_ = 1;
   double level_ = 1.0, period_px_ = 16.0, angle_deg_ = 0.0, rate_hz_ = 60.0, hold_s_ = 0.0;
 };
 
