@@ -41,6 +41,8 @@ AxisCalibrationRun::AxisCalibrationRun(RigSession& session, const AxisCalibratio
   gain_ = {camera_px_per_tangent_x(io.camera_sampling) / camera_px_per_tangent_x(fs),
            camera_px_per_tangent_y(io.camera_sampling) / camera_px_per_tangent_y(fs)};
   if (session.region()) window_origin_ = {double(session.region()->x), double(session.region()->y)};
+  focus_front_d_ = io.layers.layers[static_cast<size_t>(front)].depth_d;
+  focus_back_d_ = io.layers.layers[static_cast<size_t>(back)].depth_d;
 }
 
 Status AxisCalibrationRun::show_crosses(std::optional<cv::Point2d> front_px, std::optional<cv::Point2d> back_px) {
@@ -62,11 +64,11 @@ Status AxisCalibrationRun::show_crosses(std::optional<cv::Point2d> front_px, std
   return session_.show(layers);
 }
 
-Result<cv::Point2d> AxisCalibrationRun::measure(int layer, cv::Point2d px, std::optional<cv::Point2d> guess) {
-  const RigIo& io = session_.io();
+Result<CrossDetection> AxisCalibrationRun::measure(int layer, cv::Point2d px, std::optional<cv::Point2d> guess,
+                                                   double focus_d) {
   if (layer == front_) FRO_RETURN_IF_ERROR(show_crosses(px, std::nullopt));
   else FRO_RETURN_IF_ERROR(show_crosses(std::nullopt, px));
-  FRO_RETURN_IF_ERROR(session_.set_focus(io.layers.layers[static_cast<size_t>(layer)].depth_d));
+  FRO_RETURN_IF_ERROR(session_.set_focus(focus_d));
   FRO_ASSIGN_OR_RETURN(cv::Mat img, session_.capture_mean(options_.frames_averaged));
   CrossDetectOptions d;
   d.arm_length_px = options_.cross_arm_px * std::min(gain_.x, gain_.y);
@@ -76,14 +78,50 @@ Result<cv::Point2d> AxisCalibrationRun::measure(int layer, cv::Point2d px, std::
   if (!c.ok())
     return c.status().with_context(std::string(layer == front_ ? "front" : "back") + " cross at panel (" +
                                    std::to_string(px.x) + ", " + std::to_string(px.y) + ")");
-  return c->centre + window_origin_;
+  CrossDetection out = *c;
+  out.centre += window_origin_;
+  return out;
+}
+
+Result<AxisCalibrationRun::Depth> AxisCalibrationRun::measure_depth(int layer) {
+  const RigIo& io = session_.io();
+  const optics::Layer& L = io.layers.layers[static_cast<size_t>(layer)];
+  const cv::Point2d centre((L.sampling.width - 1) / 2.0, (L.sampling.height - 1) / 2.0);
+  const cv::Point2d cam_centre((io.camera_sampling.width - 1) / 2.0, (io.camera_sampling.height - 1) / 2.0);
+  // width^2 = A f^2 + B f + C over the sweep; the vertex -B / 2A is the depth.
+  const int n = options_.focus_steps;
+  cv::Mat X(n, 3, CV_64F), Y(n, 1, CV_64F);
+  for (int i = 0; i < n; ++i) {
+    const double f = std::max(0.0, L.depth_d + options_.focus_sweep_d * (2.0 * i / (n - 1) - 1.0));
+    FRO_ASSIGN_OR_RETURN(CrossDetection c, measure(layer, centre, cam_centre, f));
+    if (!session_.focus_supported()) return FailedPrecondition("the camera's lens cannot focus");
+    X.at<double>(i, 0) = f * f, X.at<double>(i, 1) = f, X.at<double>(i, 2) = 1;
+    Y.at<double>(i, 0) = c.width_px * c.width_px;
+  }
+  cv::Mat sol;
+  if (!cv::solve(X, Y, sol, cv::DECOMP_SVD)) return FailedPrecondition("focus sweep: no parabola fits the widths");
+  const double A = sol.at<double>(0), B = sol.at<double>(1);
+  if (!(A > 0)) return FailedPrecondition("focus sweep of layer " + std::to_string(layer) + ": the bars do not sharpen anywhere in the sweep");
+  const double d = -B / (2 * A);
+  if (std::abs(d - L.depth_d) > options_.focus_sweep_d)
+    return FailedPrecondition("focus sweep of layer " + std::to_string(layer) + ": sharpest at " + std::to_string(d) +
+                              " D, outside the sweep around the nominal " + std::to_string(L.depth_d) + " D");
+  // The vertex's standard deviation from the residual scatter (delta method on -B / 2A).
+  cv::Mat res = X * sol - Y;
+  const double s2 = res.dot(res) / std::max(1, n - 3);
+  cv::Mat cov = (X.t() * X).inv(cv::DECOMP_SVD) * s2;
+  const double gA = B / (2 * A * A), gB = -1 / (2 * A);
+  const double var = gA * gA * cov.at<double>(0, 0) + gB * gB * cov.at<double>(1, 1) + 2 * gA * gB * cov.at<double>(0, 1);
+  return Depth{d, std::sqrt(std::max(0.0, var))};
 }
 
 Result<cv::Point2d> AxisCalibrationRun::measure_front(cv::Point2d px, std::optional<cv::Point2d> guess) {
-  return measure(front_, px, guess);
+  FRO_ASSIGN_OR_RETURN(CrossDetection c, measure(front_, px, guess, focus_front_d_));
+  return c.centre;
 }
 Result<cv::Point2d> AxisCalibrationRun::measure_back(cv::Point2d px, std::optional<cv::Point2d> guess) {
-  return measure(back_, px, guess);
+  FRO_ASSIGN_OR_RETURN(CrossDetection c, measure(back_, px, guess, focus_back_d_));
+  return c.centre;
 }
 
 Result<AlignResult> AutomaticAligner::align(AxisCalibrationRun& run, const AlignRequest& rq) {
@@ -137,11 +175,31 @@ Result<AxisCalibrationReport> calibrate_axis(const RigIo& io, const AxisCalibrat
                                                     ((io.camera_sampling.height - h) / 2) & ~7, w, h)));
   }
   AxisCalibrationRun run(session, o, front, back);
+  AxisCalibrationReport rep;
+  if (o.measure_depths) {
+    FRO_RETURN_IF_ERROR(io.move_stage_to(0.0).with_context("stage to 0 deg"));
+    if (o.auto_exposure) {
+      FRO_RETURN_IF_ERROR(run.show_crosses(std::nullopt, cv::Point2d((g.back.sampling.width - 1) / 2.0, (g.back.sampling.height - 1) / 2.0)));
+      FRO_RETURN_IF_ERROR(auto_expose(session));
+    }
+    Result<AxisCalibrationRun::Depth> df = run.measure_depth(front);
+    Result<AxisCalibrationRun::Depth> db = df.ok() ? run.measure_depth(back) : df;
+    if (df.ok() && db.ok()) {
+      g.front.depth_d = df->depth_d;
+      g.back.depth_d = db->depth_d;
+      rep.front_depth_std_d = df->std_d;
+      rep.back_depth_std_d = db->std_d;
+      rep.depths_from = "focus";
+      run.set_focus_depths(g.front.depth_d, g.back.depth_d);
+      FRO_RETURN_IF_ERROR(check_observability(o.stage_angles_deg, g, fit_options));
+    } else if (session.focus_supported()) {
+      return df.ok() ? db.status() : df.status();  // the lens focuses but the sweep failed: say why
+    }
+  }
   const auto& back_s = g.back.sampling;
   const auto& front_s = g.front.sampling;
   const cv::Point2d cam_centre = centre_px(io.camera_sampling);
 
-  AxisCalibrationReport rep;
   AxisCalibration& cal = rep.calibration;
   cal.method = aligner.method();
   cal.front_layer = front;
@@ -149,6 +207,7 @@ Result<AxisCalibrationReport> calibrate_axis(const RigIo& io, const AxisCalibrat
   cal.front_depth_d = g.front.depth_d;
   cal.back_depth_d = g.back.depth_d;
   cal.frames_averaged = o.frames_averaged;
+  cal.depths_from = rep.depths_from;
 
   // The front layer's misregistration as the angles go (step 1's correction, refined as we go).
   cv::Point2d layer_offset(0, 0);
@@ -156,7 +215,7 @@ Result<AxisCalibrationReport> calibrate_axis(const RigIo& io, const AxisCalibrat
     const double angle = o.stage_angles_deg[i];
     FRO_RETURN_IF_ERROR(io.move_stage_to(angle).with_context("stage to " + std::to_string(angle) + " deg"));
     const cv::Point2d back_px(gaze_back_col(g, io.nominal_axis_distance_mm, angle), (back_s.height - 1) / 2.0);
-    if (i == 0 && o.auto_exposure) {
+    if (i == 0 && o.auto_exposure && rep.depths_from == "nominal") {
       FRO_RETURN_IF_ERROR(run.show_crosses(std::nullopt, back_px));
       FRO_RETURN_IF_ERROR(auto_expose(session));
     }

@@ -19,6 +19,7 @@
 #include <opencv2/core.hpp>
 
 #include "calib/axis_fit.h"
+#include "calib/detect.h"
 #include "calib/rig_io.h"
 #include "core/calibration_file.h"
 #include "core/status.h"
@@ -38,6 +39,13 @@ struct AxisCalibrationOptions {
   // The camera window around its centre that the crosses are looked for in (0: the full sensor).
   int camera_window_px = 320;
   bool auto_exposure = true;
+  // Measure each layer's depth by a focus sweep of a motorised lens before the angles (depth from
+  // focus: the bars' squared width is a parabola in the focus, its vertex the depth). The swim goes
+  // with r (d1 - d2), so an error in the gap is the same relative error in r. Skipped, with the
+  // nominal depths used, where the lens cannot focus.
+  bool measure_depths = true;
+  double focus_sweep_d = 0.45;  // half-range of the sweep around the nominal depth
+  int focus_steps = 7;
   AxisFitOptions fit;
 };
 Status validate(const AxisCalibrationOptions& options);
@@ -75,18 +83,26 @@ class AxisCalibrationRun {
   // Shows one cross alone, averages frames, and finds it in the camera (camera pixels).
   Result<cv::Point2d> measure_front(cv::Point2d front_px, std::optional<cv::Point2d> guess);
   Result<cv::Point2d> measure_back(cv::Point2d back_px, std::optional<cv::Point2d> guess);
+  // The layer's depth by a focus sweep of a cross at its centre (see measure_depths).
+  struct Depth {
+    double depth_d = 0, std_d = 0;
+  };
+  Result<Depth> measure_depth(int layer);
+  // The depths the crosses are focused at (nominal until measured).
+  void set_focus_depths(double front_d, double back_d) { focus_front_d_ = front_d, focus_back_d_ = back_d; }
   // Camera pixels per front-layer pixel (x, y), from the nominal samplings.
   cv::Point2d camera_per_front_px() const { return gain_; }
   const AxisCalibrationOptions& options() const { return options_; }
   RigSession& session() { return session_; }
 
  private:
-  Result<cv::Point2d> measure(int layer, cv::Point2d px, std::optional<cv::Point2d> guess);
+  Result<CrossDetection> measure(int layer, cv::Point2d px, std::optional<cv::Point2d> guess, double focus_d);
   RigSession& session_;
   const AxisCalibrationOptions& options_;
   int front_, back_;
   cv::Point2d gain_;
   cv::Point2d window_origin_;  // of the camera window in sensor pixels
+  double focus_front_d_ = 0, focus_back_d_ = 0;
 };
 
 // The closed loop: measure both crosses, move the front one by the separation over the gain, repeat.
@@ -103,6 +119,8 @@ struct AxisCalibrationReport {
   int frames = 0;               // camera frames grabbed
   int loop_steps = 0;           // over all angles
   double exposure_us = 0;
+  std::string depths_from = "nominal";  // "focus" when measured
+  double front_depth_std_d = 0, back_depth_std_d = 0;
 };
 
 // Runs the calibration on the rig. Refuses a plan that cannot determine r before anything moves

@@ -26,8 +26,11 @@ struct ColumnMap {
   double u(double col) const { return (col - c) / a; }
 };
 
-// Parameter block: {r [mm], theta0 [deg], delta [front px]}.
-constexpr int kParams = 3;
+// Parameter block: {r [mm], theta0 [deg], delta [front px], r_b [mm]}. r_b is a nuisance: the
+// parallax of the back cross in the camera goes with r d2, and d2 is known less well than the gap
+// (a 0.015 D depth error moves the back cross 0.3 camera px at 15 deg), so the pointing residuals get
+// their own axis distance and pin down theta0 alone; r comes from the front positions.
+constexpr int kParams = 4;
 
 struct FrontResidual {
   AxisModel model;
@@ -51,9 +54,9 @@ struct PointingResidual {
   ColumnMap camera;
   template <typename T>
   bool operator()(const T* p, T* residual) const {
-    const T r = p[0] * 1e-3;
     const T theta = stage_rad + p[1] * deg_to_rad(1.0);
-    residual[0] = weight * (camera.col(axis_model::back_camera_u(r, theta, back_u, d2)) - measured_col);
+    const T r_b = p[3] * 1e-3;
+    residual[0] = weight * (camera.col(axis_model::back_camera_u(r_b, theta, back_u, d2)) - measured_col);
     return true;
   }
 };
@@ -75,26 +78,30 @@ std::string fmt(double v, int precision = 3) {
 double predicted_axis_std_mm(const std::vector<double>& angles, const AxisGeometry& g, double r_mm, double sigma) {
   const double w = front_per_camera_px(g);
   Eigen::MatrixXd J(2 * angles.size(), kParams);
-  const double steps[kParams] = {1e-3, 1e-4, 1e-3};
+  const double steps[kParams] = {1e-3, 1e-4, 1e-3, 1e-3};
   for (size_t i = 0; i < angles.size(); ++i) {
     const double back_col = gaze_back_col(g, r_mm, angles[i]);
     for (int k = 0; k < kParams; ++k) {
       AxisParams hi{r_mm, 0, 0}, lo{r_mm, 0, 0};
-      double* fh[kParams] = {&hi.axis_distance_mm, &hi.stage_offset_deg, &hi.layer_offset_px};
-      double* fl[kParams] = {&lo.axis_distance_mm, &lo.stage_offset_deg, &lo.layer_offset_px};
+      double rb_hi = r_mm, rb_lo = r_mm;
+      double* fh[kParams] = {&hi.axis_distance_mm, &hi.stage_offset_deg, &hi.layer_offset_px, &rb_hi};
+      double* fl[kParams] = {&lo.axis_distance_mm, &lo.stage_offset_deg, &lo.layer_offset_px, &rb_lo};
       *fh[k] += steps[k];
       *fl[k] -= steps[k];
       J(2 * i, k) = (predict_front_col(g, hi, AxisModel::kTraced, angles[i], back_col) -
                      predict_front_col(g, lo, AxisModel::kTraced, angles[i], back_col)) /
                     (2 * steps[k]);
+      AxisParams phi = hi, plo = lo;
+      phi.axis_distance_mm = rb_hi;
+      plo.axis_distance_mm = rb_lo;
       J(2 * i + 1, k) = w *
-                        (predict_back_camera_col(g, hi, angles[i], back_col) -
-                         predict_back_camera_col(g, lo, angles[i], back_col)) /
+                        (predict_back_camera_col(g, phi, angles[i], back_col) -
+                         predict_back_camera_col(g, plo, angles[i], back_col)) /
                         (2 * steps[k]);
     }
   }
-  Eigen::Matrix3d info = J.transpose() * J;
-  Eigen::FullPivLU<Eigen::Matrix3d> lu(info);
+  Eigen::Matrix4d info = J.transpose() * J;
+  Eigen::FullPivLU<Eigen::Matrix4d> lu(info);
   if (!lu.isInvertible() || lu.rcond() < 1e-15) return std::numeric_limits<double>::infinity();
   return sigma * std::sqrt(lu.inverse()(0, 0));
 }
@@ -139,7 +146,7 @@ Result<AxisFit> fit_one(const std::vector<AxisMeasurement>& ms, const AxisGeomet
                         AxisModel model, std::vector<double>* residuals, double* noise_px) {
   const ColumnMap front(g.front.sampling), back(g.back.sampling), camera(g.camera);
   const double w = front_per_camera_px(g);
-  double p[kParams] = {o.initial_axis_distance_mm, 0.0, 0.0};
+  double p[kParams] = {o.initial_axis_distance_mm, 0.0, 0.0, o.initial_axis_distance_mm};
   // delta's start: the mean misregistration at the nominal axis, so the solver starts near.
   {
     double sum = 0;
@@ -159,6 +166,7 @@ Result<AxisFit> fit_one(const std::vector<AxisMeasurement>& ms, const AxisGeomet
                              nullptr, p);
   }
   problem.SetParameterLowerBound(p, 0, 0.0);
+  problem.SetParameterLowerBound(p, 3, 0.0);
   // The layers must stay in front of the turned pupil: r < 1 / d1.
   problem.SetParameterUpperBound(p, 0, 0.999e3 / std::max(g.front.depth_d, 1e-3));
   ceres::Solver::Options so;
@@ -216,8 +224,8 @@ Result<AxisFit> fit_one(const std::vector<AxisMeasurement>& ms, const AxisGeomet
   covariance.GetCovarianceBlock(p, p, cov);
   const double s2 = sigma * sigma;
   fit.axis_distance_mm.std_dev = std::sqrt(std::max(0.0, cov[0] * s2));
-  fit.stage_offset_deg.std_dev = std::sqrt(std::max(0.0, cov[4] * s2));
-  fit.layer_offset_px.std_dev = std::sqrt(std::max(0.0, cov[8] * s2));
+  fit.stage_offset_deg.std_dev = std::sqrt(std::max(0.0, cov[5] * s2));
+  fit.layer_offset_px.std_dev = std::sqrt(std::max(0.0, cov[10] * s2));
   return fit;
 }
 

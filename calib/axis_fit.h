@@ -29,7 +29,7 @@ Status validate(const AxisGeometry& geometry);
 struct AxisFitOptions {
   double initial_axis_distance_mm = 35.0;
   // Refuse the calibration when r is less certain than this (one standard deviation).
-  double max_axis_std_mm = 0.25;
+  double max_axis_std_mm = 1.0;
   // Layers closer than this in diopters are "at the same depth": the swim vanishes.
   double min_depth_gap_d = 0.05;
   // Measurement noise assumed before measuring (front-layer pixels), for check_observability().

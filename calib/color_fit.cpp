@@ -7,7 +7,6 @@
 #include <memory>
 
 #include <ceres/ceres.h>
-#include <opencv2/calib3d.hpp>
 
 namespace fro::calib {
 
@@ -131,14 +130,19 @@ Result<ColorFitReport> fit_color(const std::vector<DotObservation>& obs, const s
     const cv::Point2d k = centre_of(sizes[0]);
     for (const DotObservation& d : obs)
       if (d.layer == 0 && d.channel == o.reference_channel) src.push_back((d.panel - k) / kNorm), dst.push_back(d.camera);
-    cv::Mat H;
-    try {
-      H = cv::findHomography(src, dst, cv::RANSAC, 2.0);
-    } catch (const cv::Exception& e) {
-      return InternalError(std::string("colour fit: the starting homography failed: ") + e.what());
+    // An affine start (least squares); Ceres adds the perspective terms and the robust loss.
+    if (src.size() < 3) return FailedPrecondition("colour fit: layer 0 has fewer than 3 reference dots");
+    cv::Mat X(static_cast<int>(src.size()), 3, CV_64F), Y(static_cast<int>(src.size()), 2, CV_64F);
+    for (size_t i = 0; i < src.size(); ++i) {
+      const int r = static_cast<int>(i);
+      X.at<double>(r, 0) = src[i].x, X.at<double>(r, 1) = src[i].y, X.at<double>(r, 2) = 1;
+      Y.at<double>(r, 0) = dst[i].x, Y.at<double>(r, 1) = dst[i].y;
     }
-    if (H.empty()) return FailedPrecondition("colour fit: the reference dots of layer 0 fit no homography (collinear?)");
-    H /= H.at<double>(2, 2);
+    cv::Mat sol;
+    if (!cv::solve(X, Y, sol, cv::DECOMP_SVD))
+      return FailedPrecondition("colour fit: the reference dots of layer 0 fit no mapping (collinear?)");
+    cv::Mat H = (cv::Mat_<double>(3, 3) << sol.at<double>(0, 0), sol.at<double>(1, 0), sol.at<double>(2, 0),
+                 sol.at<double>(0, 1), sol.at<double>(1, 1), sol.at<double>(2, 1), 0, 0, 1);
     for (int i = 0; i < 8; ++i) p.H[static_cast<size_t>(i)] = H.at<double>(i / 3, i % 3);
   }
 

@@ -110,7 +110,12 @@ Result<CrossDetection> detect_cross(const cv::Mat& image, const CrossDetectOptio
     c = {double(search.x + px.x), double(search.y + py.y)};
   }
 
-  double contrast = 0;
+  double contrast = 0, width = 0;
+  auto second_moment = [](const std::vector<double>& p, double c) {
+    double s0 = 0, s2 = 0;
+    for (size_t i = 0; i < p.size(); ++i) s0 += p[i], s2 += p[i] * (i - c) * (i - c);
+    return s0 > 0 ? s2 / s0 : 0.0;
+  };
   for (int pass = 0; pass < 3; ++pass) {
     const int x0 = static_cast<int>(std::lround(c.x)), y0 = static_cast<int>(std::lround(c.y));
     const int arm = static_cast<int>(std::floor(0.9 * L));
@@ -143,8 +148,9 @@ Result<CrossDetection> detect_cross(const cv::Mat& image, const CrossDetectOptio
     const double cy = windowed_centroid_1d(py, c.y - (y0 - half_win), centroid_half);
     c = {x0 - half_win + cx, y0 - half_win + cy};
     contrast = 0.5 * (peak_x / n_rows + peak_y / n_cols);
+    width = std::sqrt(std::max(0.0, 0.5 * (second_moment(px, cx) + second_moment(py, cy))));
   }
-  return CrossDetection{c, contrast, noise};
+  return CrossDetection{c, contrast, noise, width};
 }
 
 Status validate(const DotDetectOptions& o) {

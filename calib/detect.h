@@ -28,6 +28,9 @@ struct CrossDetection {
   cv::Point2d centre;
   double contrast = 0;     // mean bar intensity over the background, image units
   double noise = 0;        // background rms, image units
+  // rms width of the bars (the profile's second central moment, mean of both bars), camera px. It
+  // grows as (blur)^2 adds to it, so its minimum over a focus sweep gives the bar's depth.
+  double width_px = 0;
 };
 // Fails (NotFound) when nothing stands out of the noise, or the cross is cut by the image border.
 Result<CrossDetection> detect_cross(const cv::Mat& image, const CrossDetectOptions& options);

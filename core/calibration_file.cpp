@@ -46,6 +46,7 @@ json axis_json(const AxisCalibration& a) {
             {"back_layer", a.back_layer},
             {"front_depth_d", a.front_depth_d},
             {"back_depth_d", a.back_depth_d},
+            {"depths_from", a.depths_from},
             {"frames_averaged", a.frames_averaged},
             {"measurements", ms}}},
           {"results", {{"traced", fit_json(a.traced)}, {"eq1", fit_json(a.eq1)}}}};
@@ -134,6 +135,9 @@ Status read_axis(const json& j, const std::string& path, AxisCalibration* out) {
   out->back_layer = in.integer("back_layer", kNonNegative);
   out->front_depth_d = in.number("front_depth_d", kNonNegative);
   out->back_depth_d = in.number("back_depth_d", kNonNegative);
+  out->depths_from = in.string("depths_from");
+  if (in.ok() && out->depths_from != "nominal" && out->depths_from != "focus")
+    in.fail("depths_from", "must be \"nominal\" or \"focus\", got \"" + out->depths_from + "\"");
   out->frames_averaged = in.integer("frames_averaged", {1.0});
   const json& ms = in.array("measurements");
   FRO_RETURN_IF_ERROR(in.finish());
@@ -219,7 +223,19 @@ Status read_color(const json& j, const std::string& path, ColorCalibration* out)
 nlohmann::json to_json(const CalibrationFile& file) {
   json j = {{"schema_version", file.schema_version}, {"rig_id", file.rig_id}, {"written_utc", file.written_utc}};
   if (file.axis) j["axis"] = axis_json(*file.axis);
-  if (file.color) j["color"] = color_json(*file.color);
+  if (file.color) {
+    j["color"] = color_json(*file.color);
+    // The correction alone in display/'s own form (display::color_alignment_from_json), so the
+    // display can apply it without knowing the rest of the schema. color.results is the source.
+    json layers = json::array();
+    for (const LayerAlignment& l : file.color->layers) {
+      json lj = json::object();
+      for (size_t c = 0; c < 3; ++c)
+        lj[kChannelNames[c]] = {{"scale", pair_json(l.channels[c].scale)}, {"offset", pair_json(l.channels[c].offset_px)}};
+      layers.push_back(lj);
+    }
+    j["alignment"] = {{"layers", layers}};
+  }
   return j;
 }
 
@@ -241,6 +257,21 @@ Result<CalibrationFile> calibration_from_json(const nlohmann::json& j, std::stri
   const bool has_axis = f.has("axis"), has_color = f.has("color");
   const json& axis = has_axis ? f.object("axis") : j;
   const json& color = has_color ? f.object("color") : j;
+  // Derived from color.results (see to_json); only its shape is checked here.
+  if (f.has("alignment")) {
+    const json& al = f.object("alignment");
+    size_t color_layers = 0;
+    if (has_color && color.is_object()) {
+      auto r = color.find("results");
+      if (r != color.end() && r->is_object()) {
+        auto l = r->find("layers");
+        if (l != r->end() && l->is_array()) color_layers = l->size();
+      }
+    }
+    auto al_layers = al.is_object() ? al.find("layers") : al.end();
+    if (f.ok() && (!has_color || al_layers == al.end() || !al_layers->is_array() || al_layers->size() != color_layers))
+      f.fail("alignment", "must hold one entry per layer of color.results.layers (it is derived from them)");
+  }
   FRO_RETURN_IF_ERROR(f.finish().with_context(where));
   if (has_axis) {
     AxisCalibration a;

@@ -54,7 +54,8 @@ struct AxisCalibration {
   std::string time_utc;  // ISO 8601, when the measurement ended
   // Inputs.
   int front_layer = 0, back_layer = 1;
-  double front_depth_d = 1.0, back_depth_d = 0.4;
+  double front_depth_d = 1.0, back_depth_d = 0.4;  // the depths the fit used
+  std::string depths_from = "nominal";  // "nominal" (the rig config) or "focus" (measured by a focus sweep)
   int frames_averaged = 1;
   std::vector<AxisMeasurement> measurements;
   // Results: `traced` is the estimate the rig uses; `eq1` is the paper's closed form, for comparison.

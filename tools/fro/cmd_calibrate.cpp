@@ -167,6 +167,8 @@ class CalibrateCommand final : public cli::Command {
               {"front_layer", cal.front_layer},
               {"back_layer", cal.back_layer},
               {"layer_depths_d", {cal.front_depth_d, cal.back_depth_d}},
+              {"layer_depths_std_d", {rep.front_depth_std_d, rep.back_depth_std_d}},
+              {"depths_from", cal.depths_from},
               {"frames_averaged", cal.frames_averaged},
               {"measurements", measurements},
               {"frames", rep.frames},
