@@ -7,6 +7,7 @@
 #include <cstdlib>
 
 #include <benchmark/benchmark.h>
+#include <opencv2/highgui.hpp>
 
 #include "display/output_pipeline.h"
 #include "display/panel_group.h"
@@ -119,6 +120,29 @@ void BM_PresentX11(benchmark::State& state) {
   state.SetLabel("present only, two x11 panels (imshow x2 + one event-loop turn)");
 }
 BENCHMARK(BM_PresentX11)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// What the x11 backend's commit replaced: highgui's own waitKey(1) as the event-loop turn, on two
+// plain highgui windows over the panels (the same imshow, a 1 ms spin of the loop after it).
+void BM_PresentHighguiWaitKey(benchmark::State& state) {
+  std::string why;
+  if (x11_group(&why) == nullptr) return state.SkipWithError(why.c_str());
+  const char* names[2] = {"bench waitKey 0", "bench waitKey 1"};
+  const cv::Mat frame(kPanel, CV_8UC3, cv::Scalar(40, 90, 160));
+  for (int i = 0; i < 2; ++i) {
+    cv::namedWindow(names[i], cv::WINDOW_NORMAL | cv::WINDOW_FREERATIO | cv::WINDOW_GUI_NORMAL);
+    cv::resizeWindow(names[i], kPanel.width, kPanel.height);
+    cv::moveWindow(names[i], i * kPanel.width, 0);
+  }
+  for (auto _ : state) {
+    cv::imshow(names[0], frame);
+    cv::imshow(names[1], frame);
+    cv::waitKey(1);
+  }
+  for (const char* n : names) cv::destroyWindow(n);
+  cv::waitKey(1);
+  state.SetLabel("imshow x2 + waitKey(1), for comparison with BM_PresentX11");
+}
+BENCHMARK(BM_PresentHighguiWaitKey)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_AlignEncodePresentX11(benchmark::State& state) {
   std::string why;
