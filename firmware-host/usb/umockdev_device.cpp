@@ -77,8 +77,9 @@ struct UmockdevUsbDevice::Impl {
     std::lock_guard lock(mutex);
     for (auto* q : {&completed, &pending_in, &discarded})
       for (auto& u : *q) release(u);
-    if (handler) g_object_unref(handler);
+    // The testbed first: it owns the thread that calls the handler.
     if (testbed) g_object_unref(testbed);
+    if (handler) g_object_unref(handler);
   }
 
   // Writes status and actual_length into the client's urb.

@@ -17,9 +17,10 @@ if(FRO_UMOCKDEV_WRAPPER)
   file(MAKE_DIRECTORY ${_fro_umockdev_tmp})
   add_test(NAME firmware_host.usb_umockdev COMMAND ${FRO_UMOCKDEV_WRAPPER} $<TARGET_FILE:test_firmware_host_usb>)
   # umockdev-wrapper preloads its library ahead of the ASan runtime; ASan then refuses to start
-  # unless told that the order is fine.
+  # unless told that the order is fine. Under TSan, races inside umockdev, libudev and glib
+  # (uninstrumented, not ours) are suppressed by umockdev/tsan.supp.
   set_tests_properties(firmware_host.usb_umockdev PROPERTIES
-    ENVIRONMENT "TMPDIR=${_fro_umockdev_tmp};ASAN_OPTIONS=verify_asan_link_order=0"
+    ENVIRONMENT "TMPDIR=${_fro_umockdev_tmp};ASAN_OPTIONS=verify_asan_link_order=0;TSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/umockdev/tsan.supp"
     LABELS "firmware_host;umockdev;threads"
     TIMEOUT 120)
 else()
