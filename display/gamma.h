@@ -47,10 +47,12 @@ enum class DitherMode {
 const char* dither_mode_name(DitherMode mode);
 Result<DitherMode> parse_dither_mode(const std::string& text, const std::string& what);
 
-// Encodes linear float samples to 8-bit codes quickly (tables built once), exactly as
-// encode_8bit() without dithering. With dithering, c = floor(255 encode(L) + t) for a threshold
-// t in [0, 1), so the expected code is 255 encode(L) (to within the table's error, under 0.01 code
-// for sRGB and gamma 2.2, whose slope is infinite at 0, away from the first few codes).
+// Encodes linear float samples to 8-bit codes quickly, exactly as encode_8bit() without
+// dithering (AVX2: a fast evaluation of 255 encode(L), measured within 3.1e-5 code for sRGB and
+// 2.2e-4 for gamma 2.2, rounded, with the exact table lookup wherever a value lies within 1e-3 of
+// a half code). With dithering, c = floor(255 encode(L) + t) for a threshold t in [0, 1), so the
+// expected code is 255 encode(L) to within that evaluation error (the scalar tail of a row
+// interpolates a table of sqrt(L), within about 0.01 code).
 class Encoder {
  public:
   explicit Encoder(TransferFunction tf = TransferFunction::kSrgb, DitherMode dither = DitherMode::kNone);
@@ -58,7 +60,7 @@ class Encoder {
   TransferFunction transfer_function() const { return tf_; }
   DitherMode dither() const { return dither_; }
 
-  // One row of samples; `x0, y, channel, frame` place it in the dither pattern. `step` is the
+  // One row of samples; `x0, y, channel, frame` place it in the dither pattern. `out_step` is the
   // distance in bytes between output codes (1 for planes, 3 for interleaved BGR).
   void encode_row(const float* linear, int count, uint8_t* out, int out_step, int x0, int y, int channel,
                   uint64_t frame) const;
