@@ -8,7 +8,7 @@
 //                  moving scene; the fast model
 //   adaptive       --adaptive against the full model on the four scenes of the issue (one plane, an
 //                  object on 10 % of the field, full-field RGB-D, a sequence where a small region
-//                  changes), at --adaptive-size (default half: layers 350x175, retina 600x300)
+//                  changes), at --adaptive-size (quarter, half or full of the offline size)
 #include <cstdio>
 #include <sstream>
 
@@ -52,7 +52,7 @@ class BenchCommand final : public cli::Command {
   }
   void declare(cli::Options& o) override {
     o.option("--case", &case_, "offline | offline_exact | realtime | adaptive | all (all = the first three)");
-    o.option("--adaptive-size", &adaptive_size_, "adaptive: half (layers 350x175, retina 600x300) | full (the offline geometry)");
+    o.option("--adaptive-size", &adaptive_size_, "adaptive: quarter (layers 175x88, retina 300x150) | half (350x175, 600x300) | full");
     o.option("--model", &model_, "adaptive: exact | fast");
     o.option("--iterations", &iterations_, "adaptive: SART iterations (default 30); numerics: default 1000");
     o.option("--scene", &scene_, "offline scene: rgbd (full-field RGB-D, 0.4-1.0 D) | plane (0.7 D) | object (10 % on black)");
@@ -211,18 +211,22 @@ class BenchCommand final : public cli::Command {
   }
 
   Result<nlohmann::json> adaptive_cases() const {
-    if (adaptive_size_ != "half" && adaptive_size_ != "full") return InvalidArgument("--adaptive-size: expected half|full");
+    if (adaptive_size_ != "quarter" && adaptive_size_ != "half" && adaptive_size_ != "full")
+      return InvalidArgument("--adaptive-size: expected quarter|half|full");
     if (iterations_ < 1) return InvalidArgument("--iterations: must be >= 1");
     FRO_ASSIGN_OR_RETURN(solver::ModelKind model, solver::parse_model_kind(model_));
     solver::ProblemSpec spec = offline_spec();
     solver::baseline::SceneGeometry g = geometry();
     FRO_ASSIGN_OR_RETURN(const solver::baseline::QualityOptions q_options, quality());
-    if (adaptive_size_ == "half") {
-      spec.stack = optics::LayerStack::with_depths({1.0, 0.4}, {350, 175, 38.0, 19.0});
-      spec.retina = {600, 300, 38.0, 19.0};
-      g.width = 350;
-      g.height = 175;
+    if (adaptive_size_ != "full") {
+      const int div = adaptive_size_ == "half" ? 2 : 4;
+      spec.stack = optics::LayerStack::with_depths({1.0, 0.4}, {700 / div, (350 + div - 1) / div, 38.0, 19.0});
+      spec.retina = {1200 / div, 600 / div, 38.0, 19.0};
+      g.width = 700 / div;
+      g.height = (350 + div - 1) / div;
     }
+    solver::baseline::QualityOptions q_eval = q_options;
+    q_eval.retina = spec.retina;  // quality on the study's own retina
     const solver::SolveOptions o = options(model, iterations_);
     std::vector<std::pair<std::string, std::vector<solver::Scene>>> scenes;
     scenes.push_back({"single_plane", {solver::baseline::single_plane(g, 0.7)}});
@@ -230,12 +234,12 @@ class BenchCommand final : public cli::Command {
     scenes.push_back({"object_10pct_on_black", {object}});
     FRO_ASSIGN_OR_RETURN(solver::Scene rgbd, solver::baseline::full_field_rgbd(g, 0.4, 1.0));
     scenes.push_back({"full_field_rgbd", {rgbd}});
-    FRO_ASSIGN_OR_RETURN(auto seq, solver::baseline::small_change_sequence(g, 0.7, 0.02, 6));
+    FRO_ASSIGN_OR_RETURN(auto seq, solver::baseline::small_change_sequence(g, 0.7, 0.02, 4));
     scenes.push_back({"small_change_sequence", seq});
     nlohmann::json cases = nlohmann::json::array();
     for (const auto& [scene_name, frames] : scenes) {
       FRO_ASSIGN_OR_RETURN(solver::baseline::AdaptiveStudy st,
-                           solver::baseline::run_adaptive_study(scene_name, frames, spec, o, {}, q_options, 2e-3));
+                           solver::baseline::run_adaptive_study(scene_name, frames, spec, o, {}, q_eval, 2e-3));
       const double loss = st.full_quality.worst_gaze_fpsnr_db - st.adaptive_quality.worst_gaze_fpsnr_db;
       cases.push_back({{"name", "adaptive:" + scene_name},
                        {"frames", st.frames},
