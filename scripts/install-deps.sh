@@ -12,6 +12,7 @@ packages=(
   nlohmann-json3-dev libcli11-dev libspdlog-dev
   umockdev libumockdev-dev
   xvfb xauth x11-apps imagemagick
+  libx11-dev
   clang libclang-rt-14-dev
   valgrind tmux
 )
