@@ -15,3 +15,5 @@ else()
 endif()
 # Skipped tests print "[  SKIPPED ]"; ctest reports them as skipped rather than passed.
 set_tests_properties(display_x11 PROPERTIES LABELS "display;x11" SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]" TIMEOUT 120)
+# Under ASan, Qt's and X's never-freed process-lifetime allocations are suppressed (third-party only).
+set_property(TEST display_x11 PROPERTY ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/x11/lsan.supp")
