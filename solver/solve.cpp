@@ -463,7 +463,9 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
       }
     } else {
       // FISTA on SART's weighted objective with SART's diagonal preconditioner (step lambda <= 1 is
-      // within the Lipschitz bound), with gradient-based adaptive restart.
+      // within the Lipschitz bound), with gradient-based adaptive restart. One apply and one adjoint
+      // per iteration, as SART: the residual taken is the extrapolated point's (the history holds
+      // those), and x's own residual is computed once at the end.
       prev = x;
       extr = x;
       double t = 1;
@@ -472,7 +474,16 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
           term = Termination::kCancelled;
           break;
         }
-        if (it > 0) residual(extr);  // the extrapolated point's residual (x's is known at it = 0)
+        if (it > 0) {
+          const double ry = residual(extr);
+          const bool flat = o.tolerance > 0 && rms > 0 && std::abs(rms - ry) / rms < o.tolerance;
+          history.push_back(ry);
+          rms = ry;
+          if (flat || ry == 0) {
+            term = Termination::kConverged;
+            break;
+          }
+        }
         correction();
         double restart_dot = 0;
 #pragma omp parallel for reduction(+ : restart_dot) if (cols > 32768)
@@ -490,16 +501,8 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
           prev[i] = x[i];
         }
         t = tn;
-        const double next = residual(x);
-        history.push_back(next);
-        const bool flat = o.tolerance > 0 && rms > 0 && std::abs(rms - next) / rms < o.tolerance;
-        rms = next;
-        if (flat || rms == 0) {
-          ++it;
-          term = Termination::kConverged;
-          break;
-        }
       }
+      if (it > 0) history.push_back(residual(x));
     }
     detail::unpack_channel(x.data(), c, spec.stack, layers);
     if (c == 0) {
