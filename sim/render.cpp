@@ -105,27 +105,31 @@ cv::Mat footprint_kernel(const RenderLayer& L, const cv::Matx23d& A, const optic
 // so that bilinear interpolation on the fine grid reproduces bilinear interpolation on the panel
 // exactly: (W - 1) factor + 1 samples per row.
 cv::Mat upsample_bilinear(const cv::Mat& src, int factor) {
-  if (factor == 1) return src;
+  if (factor == 1 || src.cols < 2 || src.rows < 2) return src;
   const int W = src.cols, H = src.rows;
   const int w2 = (W - 1) * factor + 1, h2 = (H - 1) * factor + 1;
+  // Per fine column: the left panel sample and the weight of the right one (the last fine column
+  // takes the last pair with weight 1).
+  std::vector<int> left(w2);
+  std::vector<float> weight(w2);
+  for (int x = 0; x < w2; ++x) {
+    left[x] = std::min(x / factor, W - 2);
+    weight[x] = static_cast<float>(x - left[x] * factor) / static_cast<float>(factor);
+  }
   cv::Mat rows(H, w2, CV_32F);
   for (int y = 0; y < H; ++y) {
     const float* in = src.ptr<float>(y);
     float* out = rows.ptr<float>(y);
-    for (int x = 0; x < w2; ++x) {
-      const int i = std::min(x / factor, W - 2 < 0 ? 0 : W - 2);
-      const float a = static_cast<float>(x - i * factor) / factor;
-      out[x] = W == 1 ? in[0] : in[i] + a * (in[i + 1] - in[i]);
-    }
+    for (int x = 0; x < w2; ++x) out[x] = in[left[x]] + weight[x] * (in[left[x] + 1] - in[left[x]]);
   }
   cv::Mat out(h2, w2, CV_32F);
   for (int y = 0; y < h2; ++y) {
-    const int i = std::min(y / factor, H - 2 < 0 ? 0 : H - 2);
-    const float a = static_cast<float>(y - i * factor) / factor;
+    const int i = std::min(y / factor, H - 2);
+    const float a = static_cast<float>(y - i * factor) / static_cast<float>(factor);
     const float* r0 = rows.ptr<float>(i);
-    const float* r1 = rows.ptr<float>(H == 1 ? i : i + 1);
+    const float* r1 = rows.ptr<float>(i + 1);
     float* o = out.ptr<float>(y);
-    for (int x = 0; x < w2; ++x) o[x] = H == 1 ? r0[x] : r0[x] + a * (r1[x] - r0[x]);
+    for (int x = 0; x < w2; ++x) o[x] = r0[x] + a * (r1[x] - r0[x]);
   }
   return out;
 }
@@ -163,22 +167,28 @@ void render_fast(const std::vector<RenderLayer>& layers, const optics::ViewerMod
     for (int p = 0; p < 3; ++p) {
       cv::Point anchor;
       const cv::Mat K = footprint_kernel(L, L.apparent_to_panel[p], cam, g, focus_d, samples, oversampling, &anchor);
-      const cv::Mat fine = upsample_bilinear(planes[p], oversampling);
-      cv::Mat b;
-      if (K.total() == 1) {
-        b = fine;
-      } else {
-        cv::filter2D(fine, b, CV_32F, K, anchor, 0.0, cv::BORDER_CONSTANT);
-      }
+      // In focus the kernel is one tap at the anchor: the panel itself, at its own resolution, is exact.
+      const bool single_tap = cv::countNonZero(K > 1e-7f) == 1 && K.at<float>(anchor) > 1.0f - 1e-5f;
+      const int factor = single_tap ? 1 : oversampling;
+      const cv::Mat fine = upsample_bilinear(planes[p], factor);
       BlurredPlane& bp = blurred[p];
-      cv::copyMakeBorder(b, bp.data, 0, 1, 0, 1, cv::BORDER_REPLICATE);
+      // One extra column and row, replicated, so the hot loop's right-hand neighbour always exists.
+      bp.data.create(fine.rows + 1, fine.cols + 1, CV_32F);
+      cv::Mat inner = bp.data(cv::Rect(0, 0, fine.cols, fine.rows));
+      if (single_tap) {
+        fine.copyTo(inner);
+      } else {
+        cv::filter2D(fine, inner, CV_32F, K, anchor, 0.0, cv::BORDER_CONSTANT);
+      }
+      inner.col(fine.cols - 1).copyTo(bp.data(cv::Rect(fine.cols, 0, 1, fine.rows)));
+      bp.data.row(fine.rows - 1).copyTo(bp.data.row(fine.rows));
       bp.base = bp.data.ptr<float>(0);
       bp.stride = bp.data.step1();
       bp.panel_w = static_cast<float>(planes[p].cols);
       bp.panel_h = static_cast<float>(planes[p].rows);
-      bp.factor = static_cast<float>(oversampling);
-      bp.max_x = static_cast<float>(b.cols - 1);
-      bp.max_y = static_cast<float>(b.rows - 1);
+      bp.factor = static_cast<float>(factor);
+      bp.max_x = static_cast<float>(fine.cols - 1);
+      bp.max_y = static_cast<float>(fine.rows - 1);
     }
     const double d = L.depth_d;
     const double along = 1.0 - g.P.z() * d;
