@@ -219,18 +219,22 @@ void run_band(const cv::Mat& src, const std::array<ChannelWarp, 3>& warps, bool 
     for (int y = y_begin; y < y_end; ++y) {
       const int r = warp.y.index[y];
       const float v0 = warp.y.w0[y], v1 = warp.y.w1[y];
-      float* out = blended.data();
-      if (v0 == 0.0f && v1 == 0.0f) {
-        std::fill(out, out + w, 0.0f);
+      const float* out = blended.data();
+      if (warp.identity && v0 == 1.0f && v1 == 0.0f) {
+        out = band.row(src_plane, r) + 1;  // an identity channel (often the reference) is the source row
+      } else if (v0 == 0.0f && v1 == 0.0f) {
+        std::fill(blended.begin(), blended.end(), 0.0f);
       } else if (v1 == 0.0f) {
+        float* o = blended.data();
         const float* a = cached_row(band, src_plane, r, -2, warp.x, cache);
 #pragma omp simd
-        for (int x = 0; x < w; ++x) out[x] = v0 * a[x];
+        for (int x = 0; x < w; ++x) o[x] = v0 * a[x];
       } else {
+        float* o = blended.data();
         const float* a = cached_row(band, src_plane, r, r + 1, warp.x, cache);
         const float* b = cached_row(band, src_plane, r + 1, r, warp.x, cache);
 #pragma omp simd
-        for (int x = 0; x < w; ++x) out[x] = v0 * a[x] + v1 * b[x];
+        for (int x = 0; x < w; ++x) o[x] = v0 * a[x] + v1 * b[x];
       }
       if (mirror_x) {
         float* flipped = reversed.data();
