@@ -333,6 +333,30 @@ TEST(SimCameraTest, ChromaticMagnificationAndOffsetAreTheTruth) {
   EXPECT_GT(largest, 0.2);  // the test can see the effect
 }
 
+TEST(SimCameraTest, SeeThroughBackgroundAddsAndMirroredPanelsFlip) {
+  SimOptions o = small_options(false, false);
+  Background bg;
+  bg.linear_bgr = cv::Mat(40, 60, CV_32FC3, cv::Scalar(0.5, 0.5, 0.5));
+  bg.luminance_nits = 20.0;
+  o.background = bg;
+  o.mirror_x = {true, false};
+  auto rig = make_rig(o);
+  const cv::Rect centre(120, 64, 16, 16);
+  const double layers_black = rig->truth().layers[0].black_level_nits + rig->truth().layers[1].black_level_nits;
+  EXPECT_NEAR(cv::mean(*rig->render_luminance({0.0, 1.0}, centre))[1], layers_black + 10.0, 1e-3);
+  // A dot left of centre on the mirrored panel appears right of centre.
+  const cv::Size size = layer_size(*rig, 0);
+  cv::Mat dot = cv::Mat::zeros(size, CV_8UC3);
+  cv::rectangle(dot, cv::Rect(size.width / 2 - 41, size.height / 2 - 1, 3, 3), cv::Scalar(0, 255, 0), cv::FILLED);
+  show(*rig, 0, dot);
+  auto lum = rig->render_luminance({0.0, 1.0});
+  ASSERT_TRUE(lum.ok());
+  std::vector<cv::Mat> planes;
+  cv::split(*lum, planes);
+  const cv::Point2d c = centroid(planes[1], layers_black + 10.0 + 1.0);
+  EXPECT_GT(c.x, 128 + 30);
+}
+
 // ------------------------------------------------------------------------------------------------
 
 TEST(SimSensorTest, MonoAndBayerFormats) {
