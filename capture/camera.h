@@ -84,7 +84,7 @@ struct CaptureStats {
   uint64_t incomplete = 0;  // arrived with missing packets; not delivered
   uint64_t timeouts = 0;
   // Added for the hardware backends (compatible extensions).
-  uint64_t underruns = 0;        // the transport had no free buffer (Aravis), so a frame was lost
+  uint64_t underruns = 0;        // Aravis: arrivals that found no free buffer (GigE counts each packet of the lost frame)
   uint64_t missing_packets = 0;  // GigE Vision packets never received (after resends)
   uint64_t resent_packets = 0;   // GigE Vision packets recovered by resend requests
 };

@@ -113,8 +113,9 @@ class CaptureCommand final : public cli::Command {
     if (uri_.rfind("sim", 0) == 0 && (uri_.size() == 3 || uri_[3] == ':')) {
       // The simulated rig: "sim:" or a sim spec ("sim:seed=3,bayer"), whose one camera opens as "sim:".
       const std::string spec = uri_ == "sim:" ? "sim" : uri_;
-      FRO_ASSIGN_OR_RETURN(sim::SimOptions options, sim::parse_sim_spec(spec));
-      FRO_ASSIGN_OR_RETURN(rig_, sim::SimRig::create(options));
+      Result<sim::SimOptions> options = sim::parse_sim_spec(spec);
+      if (!options.ok()) return options.status().with_context("--camera");
+      FRO_ASSIGN_OR_RETURN(rig_, sim::SimRig::create(*options));
       display::PanelRegistry panels;
       sim::add_backends(rig_, registry, panels);
       return registry.open("sim:");
