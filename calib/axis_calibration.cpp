@@ -88,30 +88,37 @@ Result<AxisCalibrationRun::Depth> AxisCalibrationRun::measure_depth(int layer) {
   const optics::Layer& L = io.layers.layers[static_cast<size_t>(layer)];
   const cv::Point2d centre((L.sampling.width - 1) / 2.0, (L.sampling.height - 1) / 2.0);
   const cv::Point2d cam_centre((io.camera_sampling.width - 1) / 2.0, (io.camera_sampling.height - 1) / 2.0);
-  // width^2 = A f^2 + B f + C over the sweep; the vertex -B / 2A is the depth.
-  const int n = options_.focus_steps;
-  cv::Mat X(n, 3, CV_64F), Y(n, 1, CV_64F);
-  for (int i = 0; i < n; ++i) {
-    const double f = std::max(0.0, L.depth_d + options_.focus_sweep_d * (2.0 * i / (n - 1) - 1.0));
-    FRO_ASSIGN_OR_RETURN(CrossDetection c, measure(layer, centre, cam_centre, f));
-    if (!session_.focus_supported()) return FailedPrecondition("the camera's lens cannot focus");
-    X.at<double>(i, 0) = f * f, X.at<double>(i, 1) = f, X.at<double>(i, 2) = 1;
-    Y.at<double>(i, 0) = c.width_px * c.width_px;
+  // width^2 = A f^2 + B f + C over the sweep; the vertex -B / 2A is the depth. Twice: around the
+  // nominal depth, then around the first estimate over two thirds of the range, so the samples stand
+  // symmetric about the vertex (the blur's discretisation, in the sim and in a real lens's aperture,
+  // bends the parabola a little, and an off-centre sweep turns that into a bias).
+  double centre_d = L.depth_d, half = options_.focus_sweep_d, d = L.depth_d, var = 0;
+  for (int pass = 0; pass < 2; ++pass, half *= 2.0 / 3.0) {
+    const int n = options_.focus_steps;
+    cv::Mat X(n, 3, CV_64F), Y(n, 1, CV_64F);
+    for (int i = 0; i < n; ++i) {
+      const double f = std::max(0.0, centre_d + half * (2.0 * i / (n - 1) - 1.0));
+      FRO_ASSIGN_OR_RETURN(CrossDetection c, measure(layer, centre, cam_centre, f));
+      if (!session_.focus_supported()) return FailedPrecondition("the camera's lens cannot focus");
+      X.at<double>(i, 0) = f * f, X.at<double>(i, 1) = f, X.at<double>(i, 2) = 1;
+      Y.at<double>(i, 0) = c.width_px * c.width_px;
+    }
+    cv::Mat sol;
+    if (!cv::solve(X, Y, sol, cv::DECOMP_SVD)) return FailedPrecondition("focus sweep: no parabola fits the widths");
+    const double A = sol.at<double>(0), B = sol.at<double>(1);
+    if (!(A > 0)) return FailedPrecondition("focus sweep of layer " + std::to_string(layer) + ": the bars do not sharpen anywhere in the sweep");
+    d = -B / (2 * A);
+    if (std::abs(d - centre_d) > half)
+      return FailedPrecondition("focus sweep of layer " + std::to_string(layer) + ": sharpest at " + std::to_string(d) +
+                                " D, outside the sweep around " + std::to_string(centre_d) + " D");
+    // The vertex's standard deviation from the residual scatter (delta method on -B / 2A).
+    cv::Mat res = X * sol - Y;
+    const double s2 = res.dot(res) / std::max(1, n - 3);
+    cv::Mat cov = (X.t() * X).inv(cv::DECOMP_SVD) * s2;
+    const double gA = B / (2 * A * A), gB = -1 / (2 * A);
+    var = gA * gA * cov.at<double>(0, 0) + gB * gB * cov.at<double>(1, 1) + 2 * gA * gB * cov.at<double>(0, 1);
+    centre_d = d;
   }
-  cv::Mat sol;
-  if (!cv::solve(X, Y, sol, cv::DECOMP_SVD)) return FailedPrecondition("focus sweep: no parabola fits the widths");
-  const double A = sol.at<double>(0), B = sol.at<double>(1);
-  if (!(A > 0)) return FailedPrecondition("focus sweep of layer " + std::to_string(layer) + ": the bars do not sharpen anywhere in the sweep");
-  const double d = -B / (2 * A);
-  if (std::abs(d - L.depth_d) > options_.focus_sweep_d)
-    return FailedPrecondition("focus sweep of layer " + std::to_string(layer) + ": sharpest at " + std::to_string(d) +
-                              " D, outside the sweep around the nominal " + std::to_string(L.depth_d) + " D");
-  // The vertex's standard deviation from the residual scatter (delta method on -B / 2A).
-  cv::Mat res = X * sol - Y;
-  const double s2 = res.dot(res) / std::max(1, n - 3);
-  cv::Mat cov = (X.t() * X).inv(cv::DECOMP_SVD) * s2;
-  const double gA = B / (2 * A * A), gB = -1 / (2 * A);
-  const double var = gA * gA * cov.at<double>(0, 0) + gB * gB * cov.at<double>(1, 1) + 2 * gA * gB * cov.at<double>(0, 1);
   return Depth{d, std::sqrt(std::max(0.0, var))};
 }
 

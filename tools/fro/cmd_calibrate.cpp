@@ -175,6 +175,12 @@ class CalibrateCommand final : public cli::Command {
               {"loop_steps", rep.loop_steps},
               {"exposure_us", rep.exposure_us},
               {"seconds", rep.seconds}};
+    {
+      // r goes with 1 / (d1 - d2): the depths' uncertainty adds to the fit's.
+      const double gap = cal.front_depth_d - cal.back_depth_d;
+      const double rel = std::hypot(rep.front_depth_std_d, rep.back_depth_std_d) / std::abs(gap);
+      j["axis_std_with_depths_mm"] = std::hypot(cal.traced.axis_distance_mm.std_dev, cal.traced.axis_distance_mm.value * rel);
+    }
     const sim::SimTruth& t = b.rig->truth();
     const double r_true = t.camera.axis_distance_m * 1000.0;
     j["axis_mm_true"] = r_true;
@@ -272,7 +278,9 @@ class CalibrateCommand final : public cli::Command {
         stats[k].first += std::abs(v);
         stats[k].second = std::max(stats[k].second, std::abs(v));
       }
-      if (what_ == "axis") row["axis_std_mm"] = r["axis_std_mm"], row["axis_mm_true"] = r["axis_mm_true"];
+      if (what_ == "axis") {
+        for (const char* k : {"axis_mm", "axis_std_mm", "axis_std_with_depths_mm", "axis_mm_true", "layer_depths_d", "layer_depths_true_d"}) row[k] = r[k];
+      }
       runs.push_back(row);
     }
     json summary;
