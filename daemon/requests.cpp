@@ -98,6 +98,7 @@ Result<SolveRequest> parse_solve(const Request& r) {
   q.iterations = f.integer_or("iters", 0, {0, 10000});
   q.out_dir = f.string_or("out_dir", "");
   q.evaluate = f.boolean_or("evaluate", false);
+  q.evaluate_pupil_samples = f.integer_or("evaluate_pupil_samples", 3, {1, 21});
   FRO_RETURN_IF_ERROR(f.finish());
   return q;
 }

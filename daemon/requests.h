@@ -26,6 +26,7 @@ struct SolveRequest {
   int iterations = 0;           // 0: the preset's
   std::string out_dir;          // optional: also write the layer images here
   bool evaluate = false;        // also measure the layers (metrics per gaze, contrast curves)
+  int evaluate_pupil_samples = 3;  // per side, for the metrics and contrast renders
 };
 
 struct ShowRequest {

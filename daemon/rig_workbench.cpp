@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 
@@ -15,6 +16,7 @@
 #include "core/log.h"
 #include "display/patterns.h"
 #include "sim/firmware/sim_firmware.h"
+#include "sim/rig.h"
 #include "solver/contrast.h"
 #include "solver/metrics.h"
 #include "solver/solution_io.h"
@@ -76,6 +78,28 @@ cv::Mat shifted(const cv::Mat& image, int dx) {
   image(cv::Rect(w - dx, 0, dx, image.rows)).copyTo(out(cv::Rect(0, 0, dx, image.rows)));
   return out;
 }
+
+// The rig camera as a calibration job sees it: every grab first checks the job's cancel flag, so a
+// cancel (or SIGTERM) stops a calibration within one frame, not at the end of an angle's loop.
+class CancellableCamera final : public capture::Camera {
+ public:
+  CancellableCamera(capture::Camera& inner, const JobContext& job, std::string what) : inner_(inner), job_(job), what_(std::move(what)) {}
+  Status configure(const capture::CameraSettings& s) override { return inner_.configure(s); }
+  capture::CameraInfo info() const override { return inner_.info(); }
+  Status start() override { return inner_.start(); }
+  Status trigger() override { return inner_.trigger(); }
+  Result<capture::Frame> grab(std::chrono::milliseconds timeout) override {
+    if (job_.cancelled()) return job_.cancelled_status(what_);
+    return inner_.grab(timeout);
+  }
+  Status stop() override { return inner_.stop(); }
+  capture::CaptureStats stats() const override { return inner_.stats(); }
+
+ private:
+  capture::Camera& inner_;
+  const JobContext& job_;
+  std::string what_;
+};
 
 }  // namespace
 
@@ -264,7 +288,7 @@ Result<nlohmann::json> RigWorkbench::solve(const SolveRequest& request, JobConte
                             {"memory_estimate_mb", static_cast<double>(s.memory.total()) / (1 << 20)}};
   if (request.evaluate) {
     job.progress(0.99, request.method + ": metrics");
-    Result<solver::MetricsReport> m = solver::evaluate_layers(result->layers, *scene, spec, spec.pupil_samples);
+    Result<solver::MetricsReport> m = solver::evaluate_layers(result->layers, *scene, spec, request.evaluate_pupil_samples);
     if (!m.ok()) return m.status().with_context("solve " + request.method + ": metrics");
     nlohmann::json per_gaze = nlohmann::json::array();
     for (const auto& g : m->per_gaze)
@@ -275,7 +299,7 @@ Result<nlohmann::json> RigWorkbench::solve(const SolveRequest& request, JobConte
     nlohmann::json curves = nlohmann::json::array();
     solver::ContrastOptions co;
     co.focus_step_d = 0.1;
-    co.pupil_samples = std::min(spec.pupil_samples, 7);
+    co.pupil_samples = request.evaluate_pupil_samples;
     const double max_gaze = *std::max_element(rig_->config().solver.gazes_deg.begin(), rig_->config().solver.gazes_deg.end());
     for (double g : {0.0, max_gaze}) {
       if (job.cancelled()) return job.cancelled_status("solve " + request.method);
@@ -367,8 +391,11 @@ Status RigWorkbench::save_calibration(const std::function<void(CalibrationFile&)
   return write_calibration_file(path, file);
 }
 
-calib::RigIo RigWorkbench::job_rig_io(JobContext& job, const std::string& what, int total_moves) {
+calib::RigIo RigWorkbench::job_rig_io(JobContext& job, const std::string& what, int total_moves,
+                                      std::unique_ptr<capture::Camera>& camera_holder) {
   calib::RigIo io = rig_->rig_io();
+  camera_holder = std::make_unique<CancellableCamera>(*io.camera, job, what);
+  io.camera = camera_holder.get();
   auto move = io.move_stage_to;
   auto moves = std::make_shared<int>(0);
   // Each stage move is a step of the procedure: report it, and stop there when cancelled (the
@@ -388,7 +415,8 @@ Result<nlohmann::json> RigWorkbench::calibrate_axis(const CalibrateAxisRequest& 
   std::lock_guard lock(rig_mutex_);
   calib::AxisCalibrationOptions options;
   if (!request.angles_deg.empty()) options.stage_angles_deg = request.angles_deg;
-  calib::RigIo io = job_rig_io(job, "calibrate_axis", static_cast<int>(options.stage_angles_deg.size()));
+  std::unique_ptr<capture::Camera> camera;
+  calib::RigIo io = job_rig_io(job, "calibrate_axis", static_cast<int>(options.stage_angles_deg.size()), camera);
   calib::AutomaticAligner automatic;
   std::unique_ptr<calib::InteractiveAligner> interactive;
   if (request.interactive) {
@@ -456,7 +484,8 @@ Result<nlohmann::json> RigWorkbench::calibrate_color(const CalibrateColorRequest
   std::lock_guard lock(rig_mutex_);
   calib::ColorCalibrationOptions options;
   if (request.frames_averaged > 0) options.frames_averaged = request.frames_averaged;
-  calib::RigIo io = job_rig_io(job, "calibrate_color", 1);
+  std::unique_ptr<capture::Camera> camera;
+  calib::RigIo io = job_rig_io(job, "calibrate_color", 1, camera);
   job.progress(0.05, "calibrate_color: dot grids per layer and colour");
   Result<calib::ColorCalibrationReport> report = calib::calibrate_color(io, options);
   if (job.cancelled()) return job.cancelled_status("calibrate_color");
@@ -624,10 +653,20 @@ Result<StreamSetup> RigWorkbench::stream(const StreamStartRequest& request) {
   }
   const rig::RigConfig& c = rig_->config();
   solver::ProblemSpec spec = problem_spec(c.solver.weights);
+  // Streaming solves the real-time problem of the config's stream section (a coarser retina and
+  // fewer views than an offline solve: the paper's real-time figure is 700 x 350 on a GPU).
+  spec.retina = {c.stream.retina_width_px, c.stream.retina_height_px, c.eye.retina_fov_x_deg, c.eye.retina_fov_y_deg};
+  spec.gazes.clear();
+  for (double g : c.stream.gazes_deg) spec.gazes.push_back({g, 0.0});
+  spec.focal_depths_d = c.stream.focus_d;
+  spec.pupil_samples = c.stream.pupil_samples;
   SolveRequest sr;
   sr.method = c.solver.method;
   FRO_ASSIGN_OR_RETURN(solver::SolveOptions options, solve_options(sr, rig::solver_preset(c.solver, "realtime")));
   options.start = solver::StartKind::kAuto;
+  if (c.stream.iterations > 0) options.iterations = c.stream.iterations;
+  auto stopping = std::make_shared<std::atomic<bool>>(false);
+  options.cancel = [stopping] { return stopping->load(); };
   FRO_ASSIGN_OR_RETURN(std::unique_ptr<solver::Solver> built, solver::Solver::create(spec, options));
   std::shared_ptr<solver::Solver> solver(std::move(built));
 
@@ -667,19 +706,28 @@ Result<StreamSetup> RigWorkbench::stream(const StreamStartRequest& request) {
     auto scene = std::any_cast<std::shared_ptr<const solver::Scene>>(f.targets);
     Result<solver::SolveResult> r = solver->solve(*scene, previous && !previous->layers.empty() ? &previous->layers : nullptr);
     if (!r.ok()) return r.status();
+    if (r->summary.termination == solver::Termination::kCancelled) return Cancelled("stream: solve abandoned at the stop");
     f.layers = std::move(r->layers);
     f.iterations = r->summary.iterations;
     f.residual = r->summary.residual_history.empty() ? 0.0 : r->summary.residual_history.back();
     return Status::Ok();
   };
+  setup.stages.on_stop = [stopping] { stopping->store(true); };
   setup.stages.align = [this](StreamFrame& f) -> Status { return output_->process_frame(f.layers, f.index, f.encoded); };
   setup.stages.present = [this](const StreamFrame& f) -> Status {
     std::lock_guard lock(rig_mutex_);
     Result<display::PresentInfo> shown = rig_->panels().present(f.encoded);
     return shown.ok() ? Status::Ok() : shown.status();
   };
-  setup.description = {{"source", source}, {"method", c.solver.method}, {"model", solver::to_string(options.model)},
-                       {"iterations", options.iterations}, {"fps", fps}, {"queue_depth", setup.options.queue_depth}};
+  setup.description = {{"source", source},
+                       {"method", c.solver.method},
+                       {"model", solver::to_string(options.model)},
+                       {"iterations", options.iterations},
+                       {"retina_res", {spec.retina.width, spec.retina.height}},
+                       {"gazes", spec.gazes.size()},
+                       {"pupil_samples", spec.pupil_samples},
+                       {"fps", fps},
+                       {"queue_depth", setup.options.queue_depth}};
   return setup;
 }
 

@@ -59,8 +59,9 @@ class RigWorkbench final : public Workbench {
   // Merges `update` into the calibration file (axis or colour), atomically.
   Status save_calibration(const std::function<void(CalibrationFile&)>& update);
   Status apply_alignment(const ColorCalibration& color);
-  // The RigIo for a calibration job: stage moves report progress and stop at a cancel.
-  calib::RigIo job_rig_io(JobContext& job, const std::string& what, int total_moves);
+  // The RigIo for a calibration job: stage moves report progress, and stage moves and camera grabs
+  // stop at a cancel. `camera_holder` keeps the job's camera wrapper alive for the job.
+  calib::RigIo job_rig_io(JobContext& job, const std::string& what, int total_moves, std::unique_ptr<capture::Camera>& camera_holder);
 
   std::unique_ptr<rig::Rig> rig_;
   // The backends have one user at a time: a job, a stream, or a quick request.

@@ -221,6 +221,12 @@ Status Server::run() {
     }
     expire_partial_requests(Clock::now());
   }
+  // Last replies (the BYE to a shutdown request) go out before the sockets close; best effort.
+  drain_events();
+  std::vector<ClientId> ids_left;
+  for (auto& [id, c] : clients_) ids_left.push_back(id);
+  for (ClientId id : ids_left)
+    if (auto it = clients_.find(id); it != clients_.end()) write_client(*it->second);
   return Status::Ok();
 }
 

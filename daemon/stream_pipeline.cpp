@@ -92,7 +92,7 @@ StreamPipeline::~StreamPipeline() {
 }
 
 void StreamPipeline::stop() {
-  stop_.store(true);
+  if (!stop_.exchange(true) && stages_.on_stop) stages_.on_stop();
   to_targets_.close();
   to_solve_.close();
   to_align_.close();
@@ -117,6 +117,7 @@ bool StreamPipeline::wait(std::chrono::milliseconds timeout) {
 }
 
 void StreamPipeline::record_failure(const Status& status) {
+  if (stop_.load() && status.code() == ErrorCode::kCancelled) return;  // abandoned at the stop
   {
     std::lock_guard lock(stats_mutex_);
     ++stats_.failed;
@@ -134,7 +135,10 @@ void StreamPipeline::run_source() {
   for (uint64_t index = 0; !stop_.load(); ++index) {
     if (options_.max_frames && index >= options_.max_frames) break;
     const double t = std::chrono::duration<double>(Clock::now() - t0_).count();
-    if (options_.duration_s > 0 && t >= options_.duration_s) break;
+    if (options_.duration_s > 0 && t >= options_.duration_s) {
+      stop();  // the time is up: whatever is in flight is abandoned
+      break;
+    }
     StreamFrame frame;
     frame.index = index;
     frame.scene_time_s = static_cast<double>(index) / options_.source_fps;

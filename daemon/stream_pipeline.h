@@ -50,14 +50,16 @@ struct StreamStages {
   std::function<Status(StreamFrame&, const StreamFrame* previous)> solve;
   std::function<Status(StreamFrame&)> align;    // fills encoded
   std::function<Status(const StreamFrame&)> present;  // shows and commits every panel
+  // Optional: called once when the stream stops, so a stage can abandon long work (a solve).
+  std::function<void()> on_stop;
 };
 
 struct StreamOptions {
   double source_fps = 10.0;   // scene frames produced per second
   double display_fps = 10.0;  // present slots per second
   size_t queue_depth = 2;     // each inter-stage queue
-  double duration_s = 0;      // 0: until stop()
-  uint64_t max_frames = 0;    // 0: unlimited
+  double duration_s = 0;      // 0: until stop(); when it passes, the stream stops (frames in flight are dropped)
+  uint64_t max_frames = 0;    // 0: unlimited; after the last, the frames in flight drain
 };
 Status validate(const StreamOptions& options);
 

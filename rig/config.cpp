@@ -254,6 +254,16 @@ Result<RigConfig> parse_rig_config(const nlohmann::json& json, const std::string
       JsonFields s(o, "stream");
       c.stream.fps = s.number_or("fps", c.stream.fps, {0, 240, true});
       c.stream.queue_depth = s.integer_or("queue_depth", c.stream.queue_depth, {1, 64});
+      auto res = read_size(s, "retina_res", {c.stream.retina_width_px, c.stream.retina_height_px});
+      c.stream.retina_width_px = res.first;
+      c.stream.retina_height_px = res.second;
+      if (s.has("gazes_deg")) c.stream.gazes_deg = s.numbers("gazes_deg", {-89, 89});
+      else (void)s.string_or("gazes_deg", "");
+      if (s.ok() && c.stream.gazes_deg.empty()) s.fail("gazes_deg", "must name at least one gaze");
+      if (s.has("focus_d")) c.stream.focus_d = s.numbers("focus_d", {0, 20});
+      else (void)s.string_or("focus_d", "");
+      c.stream.pupil_samples = s.integer_or("pupil_samples", c.stream.pupil_samples, {1, 64});
+      c.stream.iterations = s.integer_or("iters", c.stream.iterations, {0, 10000});
       FRO_RETURN_IF_ERROR(s.finish().with_context(what));
     }
   } else {
@@ -305,7 +315,10 @@ nlohmann::json to_json(const RigConfig& c) {
       {"solver",
        {{"preset", c.solver.preset}, {"method", c.solver.method}, {"weights", c.solver.weights}, {"model", c.solver.model},
         {"solver", c.solver.solver}, {"iters", c.solver.iterations}, {"gazes_deg", c.solver.gazes_deg}, {"focus_d", c.solver.focus_d}}},
-      {"stream", {{"fps", c.stream.fps}, {"queue_depth", c.stream.queue_depth}}},
+      {"stream",
+       {{"fps", c.stream.fps}, {"queue_depth", c.stream.queue_depth}, {"retina_res", {c.stream.retina_width_px, c.stream.retina_height_px}},
+        {"gazes_deg", c.stream.gazes_deg}, {"focus_d", c.stream.focus_d}, {"pupil_samples", c.stream.pupil_samples},
+        {"iters", c.stream.iterations}}},
       {"calibration_file", c.calibration_file},
       {"sim", c.sim},
       {"sim_stage_speedup", c.sim_stage_speedup},

@@ -67,9 +67,16 @@ struct SolverConfig {
   std::vector<double> focus_d;      // empty: automatic
 };
 
+// Streaming solves a real-time problem: by default a coarser retina, three gazes and three focal
+// depths, with the realtime preset's iterations (0: the preset's).
 struct StreamConfig {
   double fps = 10.0;
   int queue_depth = 2;
+  int retina_width_px = 350, retina_height_px = 175;
+  std::vector<double> gazes_deg = {-10, 0, 10};
+  std::vector<double> focus_d = {0.4, 0.7, 1.0};
+  int pupil_samples = 5;
+  int iterations = 0;
 };
 
 struct NetworkConfig {

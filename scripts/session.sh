@@ -36,7 +36,8 @@ cat > "$out/rig.json" <<'EOF'
   "stage": {"uri": "sim:", "home_on_open": true},
   "eye": {"pupil_radius_mm": 4, "axis_mm": 12.5, "pupil_samples": 11, "retina_res": [700, 350], "retina_fov_deg": [38, 19]},
   "solver": {"preset": "realtime", "method": "fro", "weights": "step", "gazes_deg": [-15, -10, -5, 0, 5, 10, 15]},
-  "stream": {"fps": 10, "queue_depth": 2},
+  "stream": {"fps": 10, "queue_depth": 2, "retina_res": [350, 175], "gazes_deg": [-10, 0, 10], "focus_d": [0.4, 0.7, 1.0],
+             "pupil_samples": 5},
   "calibration_file": "calibration.json",
   "sim": "seed=1",
   "sim_stage_speedup": 4

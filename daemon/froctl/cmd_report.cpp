@@ -124,7 +124,7 @@ class ReportCommand final : public cli::Command {
           << "</td><td>" << num(get(a, std::string("/") + m + "/residual_rms_px"), 4) << "</td></tr>\n";
       b << "</table>\n";
       if (auto truth = R.step("sim_truth", "simulator truth (for comparison)")) {
-        const double t = get(*truth, "/camera/axis_distance_m") * 1000.0;
+        const double t = get(*truth, "/camera/axis_mm");
         b << "<p>Simulator truth: r = " << num(t) << " mm; error of the traced fit "
           << num(get(a, "/traced/axis_mm/value") - t) << " mm.</p>\n";
       }

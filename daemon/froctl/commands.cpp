@@ -76,6 +76,7 @@ class SolveCommand final : public cli::Command {
     o.option("--iters", &iters_, "Iterations (0: the preset's)");
     o.option("--out", &out_, "Also write the layer images into this folder");
     o.flag("--evaluate", &evaluate_, "Also measure the layers: metrics per gaze, contrast curves");
+    o.option("--evaluate-pupil-samples", &evaluate_samples_, "Pupil samples per side for the measurement (11: the reference, slow)");
   }
   int run(const cli::Context& ctx) override {
     nlohmann::json body = {{"cmd", "solve"}, {"method", method_}};
@@ -84,7 +85,10 @@ class SolveCommand final : public cli::Command {
     if (!model_.empty()) body["model"] = model_;
     if (iters_) body["iters"] = iters_;
     if (!out_.empty()) body["out_dir"] = out_;
-    if (evaluate_) body["evaluate"] = true;
+    if (evaluate_) {
+      body["evaluate"] = true;
+      body["evaluate_pupil_samples"] = evaluate_samples_;
+    }
     return print_job(ctx, name(), "SOLVE", run_job(ctx, body));
   }
 
@@ -92,6 +96,7 @@ class SolveCommand final : public cli::Command {
   std::string method_ = "fro", weights_, preset_, model_, out_;
   int iters_ = 0;
   bool evaluate_ = false;
+  int evaluate_samples_ = 3;
 };
 
 class ShowCommand final : public cli::Command {

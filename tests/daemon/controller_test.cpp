@@ -134,7 +134,9 @@ TEST_F(ControllerTest, LongWorkIsAcceptedThenReportsProgressAndDoneToItsClient) 
   EXPECT_FALSE(events_.of("PROGRESS").empty());
   std::lock_guard lock(events_.mutex);
   for (auto& [client, e] : events_.list) {
-    if (e["class"] == "DONE" || e["class"] == "PROGRESS") EXPECT_EQ(client, std::optional<ClientId>(7));
+    if (e["class"] == "DONE" || e["class"] == "PROGRESS") {
+      EXPECT_EQ(client, std::optional<ClientId>(7));
+    }
   }
 }
 

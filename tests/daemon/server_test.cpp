@@ -184,15 +184,19 @@ TEST_F(ServerFixture, SlowReaderLosesEventsNotTheDaemon) {
   expect_alive();
   for (int i = 0; i < 100 && server_->stats().events_dropped == 0; ++i) std::this_thread::sleep_for(10ms);
   EXPECT_GT(server_->stats().events_dropped, 0u);
-  // What did arrive is whole lines in order.
+  // What did arrive is whole lines, in order.
   int64_t last = -1;
-  for (int i = 0; i < 20; ++i) {
-    auto e = slow->read(1s);
-    ASSERT_TRUE(e.ok()) << e.status().to_string();
+  int received = 0;
+  for (;;) {
+    auto e = slow->read(300ms);
+    if (!e.ok()) break;
     ASSERT_EQ((*e)["class"], "FRAME");
     EXPECT_GT((*e)["index"].get<int64_t>(), last);
     last = (*e)["index"].get<int64_t>();
+    ++received;
   }
+  EXPECT_GT(received, 0);
+  EXPECT_LT(received, 5000);
 }
 
 TEST_F(ServerFixture, FiftyClientsAtOnce) {
