@@ -1,7 +1,9 @@
 # The daemon suite: protocol, server, state machine, jobs, streaming pipeline and controller, and
 # frod itself (started as a process on the simulated rig). Every test here runs threads (the
 # server's I/O loop, jobs, the pipeline's stages), so the suite carries the "threads" label for the
-# TSan stage; fro_test() cannot add a label, hence the explicit target.
+# TSan stage; fro_test() cannot add a label, hence the explicit target (gtest_discover_tests
+# splits a label list into separate properties, so the one label is "threads"; select the suite
+# with -R or by its executable).
 file(GLOB _daemon_test_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(test_daemon ${_daemon_test_srcs})
 target_link_libraries(test_daemon PRIVATE fro::daemon GTest::gtest GTest::gtest_main GTest::gmock)
@@ -11,4 +13,4 @@ set_target_properties(test_daemon PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_
 add_dependencies(test_daemon frod froctl)
 include(GoogleTest)
 gtest_discover_tests(test_daemon DISCOVERY_MODE PRE_TEST
-  PROPERTIES LABELS "daemon;threads" ENVIRONMENT "FRO_BIN_DIR=${PROJECT_BINARY_DIR}/bin")
+  PROPERTIES LABELS threads ENVIRONMENT "FRO_BIN_DIR=${PROJECT_BINARY_DIR}/bin")
