@@ -69,6 +69,11 @@ Result<ContrastCurve> contrast_curve(const std::vector<cv::Mat>& layers, const S
   // The central window at the retina's own pixel pitch.
   const int n = std::max(8, static_cast<int>(std::lround(o.window_deg / spec.retina.pitch_x_deg())));
   const optics::ImageSampling window{n, n, o.window_deg, o.window_deg};
+  const double nyquist_cpd = (n / 2) / o.window_deg;
+  if (o.band_min_cpd > nyquist_cpd)
+    return InvalidArgument("contrast: band " + std::to_string(o.band_min_cpd) + "-" + std::to_string(o.band_max_cpd) +
+                           " cpd lies above the retina's Nyquist frequency of " + std::to_string(nyquist_cpd) +
+                           " cpd (retina pitch " + std::to_string(spec.retina.pitch_x_deg()) + " deg)");
   const auto fov = detail::rig_fov(spec.stack);
   FRO_ASSIGN_OR_RETURN(cv::Mat target, render_target(scene, fov, spec.eye, gaze, curve.target_depth_d, window, o.pupil_samples));
   const double ref = band_amplitude(target, o.window_deg, o.band_min_cpd, o.band_max_cpd);
