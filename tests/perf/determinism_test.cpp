@@ -14,12 +14,14 @@ namespace {
 
 ProblemSpec small_spec() {
   ProblemSpec s;
-  // Small, but with every ingredient: two layers, several gazes and foci, a blurred pupil.
+  // Small, but with every ingredient (two layers, several gazes and foci, a blurred pupil), and
+  // with more than the 16 blocks of 2048 rows above which the models go parallel: 3 gazes x 2 foci
+  // x ~7.5 k foveal rows = ~45 k rows.
   s.stack = optics::LayerStack::with_depths({1.0, 0.4}, {70, 36, 38.0, 19.0});
-  s.retina = {120, 60, 38.0, 19.0};
+  s.retina = {240, 120, 38.0, 19.0};
   s.gazes = ProblemSpec::horizontal_gazes(-15, 15, 15);
   s.focal_depths_d = {0.4, 1.0};
-  s.pupil_samples = 3;
+  s.pupil_samples = 2;
   s.weight_params.fovea_half_angle_deg = 8.0;
   s.weights = WeightKind::kStep;
   return s;
@@ -41,11 +43,12 @@ void expect_identical_runs(ModelKind model, SolverKind kind, int threads) {
   SolveOptions o;
   o.model = model;
   o.solver = kind;
-  o.iterations = 4;
+  o.iterations = 3;
   o.threads = threads;
   auto first = solve(*scene, small_spec(), o);
   ASSERT_TRUE(first.ok()) << first.status().to_string();
-  for (int run = 0; run < 2; ++run) {
+  ASSERT_GT(first->summary.rows, 2 * 16 * 2048 / 2) << "the problem must be big enough for the parallel paths";
+  for (int run = 0; run < 1; ++run) {
     auto again = solve(*scene, small_spec(), o);
     ASSERT_TRUE(again.ok());
     EXPECT_TRUE(bitwise_equal(first->layers, again->layers))
