@@ -9,4 +9,6 @@ foreach(_src IN LISTS _fro_fuzzers)
   target_link_options(fuzz_${_name} PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_libraries(fuzz_${_name} PRIVATE fro::core fro::optics fro::solver fro::display fro::capture
     fro::firmware_host fro::sim fro::calib ${OpenCV_LIBS})
+  # The control protocol and rig config parsers live in daemon/ and rig/.
+  target_link_libraries(fuzz_${_name} PRIVATE fro::daemon fro::rig)
 endforeach()

@@ -1,15 +1,12 @@
 // libFuzzer target: the control protocol's parsers, as frod runs them on bytes from a client — the
 // line framer (with a small limit, so oversized lines are exercised), the request envelope, and
 // every command's strict field reader. Nothing may crash, hang or throw.
-//
-// fuzz/CMakeLists.txt links the modules' libraries but not fro::daemon, so the parser sources are
-// compiled into this target directly (they depend on core/ and nlohmann-json only).
 #include <cstddef>
 #include <cstdint>
 #include <string_view>
 
-#include "daemon/protocol.cpp"
-#include "daemon/requests.cpp"
+#include "daemon/protocol.h"
+#include "daemon/requests.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace fro::daemon;

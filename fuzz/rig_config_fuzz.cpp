@@ -1,15 +1,13 @@
 // libFuzzer target: the rig config parser (rig/config.h) on arbitrary text. Bad configs must come
 // back as errors naming the field; nothing may crash or throw. A config that parses must survive
 // the round trip through to_json.
-//
-// fuzz/CMakeLists.txt does not link fro::rig (whose assembly part needs every backend), so the
-// parser's source is compiled into this target directly (core/, optics/ headers, nlohmann-json).
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
 #include <string_view>
 
-#include "rig/config.cpp"
+#include "core/json_fields.h"
+#include "rig/config.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string_view text(reinterpret_cast<const char*>(data), size);

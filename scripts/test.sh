@@ -42,8 +42,12 @@ for stage in $stages; do
       ;;
     fuzz)
       if [ -f fuzz/CMakeLists.txt ]; then
-        configure_and_build build-fuzz -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_C_COMPILER=clang -DFRO_BUILD_FUZZERS=ON \
-          -DFRO_BUILD_TESTS=OFF -DFRO_BUILD_BENCHMARKS=OFF
+        # Every library is built with coverage instrumentation (fuzzer-no-link), so the fuzzers see
+        # inside the parsers they call; only the fuzz_* targets are built.
+        cmake -S "$root" -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_C_COMPILER=clang \
+          -DFRO_BUILD_FUZZERS=ON -DFRO_BUILD_TESTS=OFF -DFRO_BUILD_BENCHMARKS=OFF \
+          -DFRO_SANITIZE=fuzzer-no-link,address,undefined > build-fuzz.configure.log 2>&1 || { cat build-fuzz.configure.log; exit 1; }
+        cmake --build build-fuzz -j "$jobs" --target $(cd fuzz && ls *_fuzz.cpp | sed 's/_fuzz.cpp$//; s/^/fuzz_/')
         bash scripts/run-fuzzers.sh build-fuzz "${FRO_FUZZ_SECONDS:-30}"
       else
         echo "fuzz: no fuzz/ targets yet"
