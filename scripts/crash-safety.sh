@@ -15,7 +15,7 @@
 # Environment: FRO_BIN_DIR (folder with frod and froctl; default build/bin), CRASH_FRAMES (colour
 # calibration frames averaged per capture; default 1, the fast setting), CRASH_STREAM_S (streaming
 # kill window, default 3), CRASH_SEED (for $RANDOM), CRASH_KEEP=1 keeps the work folder.
-# Prints one summary line per outcome and a final JSON line; exit 1 on any failure.
+# Prints the counts and a final JSON line; exit 1 on any failure, 77 (skip) without frod or froctl.
 set -uo pipefail
 rounds=${1:-100}
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -25,7 +25,7 @@ stream_window_s=${CRASH_STREAM_S:-3}
 [ -n "${CRASH_SEED:-}" ] && RANDOM=$CRASH_SEED
 frod=$bin/frod froctl=$bin/froctl
 for tool in "$frod" "$froctl" python3; do
-  command -v "$tool" > /dev/null || { echo "crash-safety: $tool not found (set FRO_BIN_DIR)" >&2; exit 2; }
+  command -v "$tool" > /dev/null || { echo "crash-safety: $tool not found (set FRO_BIN_DIR)" >&2; exit 77; }
 done
 
 work=$(mktemp -d "${TMPDIR:-/tmp}/fro-crash.XXXXXX")
