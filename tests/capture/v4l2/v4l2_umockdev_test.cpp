@@ -383,8 +383,11 @@ TEST_F(V4l2Umockdev, MjpegFramesDecode) {
 }
 
 TEST_F(V4l2Umockdev, DroppedAndErroredFramesAreCountedAndNotDelivered) {
-  camera_.skip_sequence_every = 3;
-  camera_.error_every = 4;
+  {
+    std::lock_guard<std::mutex> lock(camera_.mutex);
+    camera_.skip_sequence_every = 3;
+    camera_.error_every = 4;
+  }
   auto cam = open();
   ASSERT_TRUE(cam);
   CameraSettings s;
@@ -411,7 +414,10 @@ TEST_F(V4l2Umockdev, DroppedAndErroredFramesAreCountedAndNotDelivered) {
 }
 
 TEST_F(V4l2Umockdev, AStalledDeviceTimesOutOnTime) {
-  camera_.stalled = true;
+  {
+    std::lock_guard<std::mutex> lock(camera_.mutex);
+    camera_.stalled = true;
+  }
   auto cam = open();
   ASSERT_TRUE(cam);
   {
@@ -462,7 +468,10 @@ TEST_F(V4l2Umockdev, ExposureAndFrameRateReachTheDriver) {
   s.frame_rate_hz = 60;
   Status st = cam->configure(s);
   ASSERT_TRUE(st.ok()) << st.to_string();
-  EXPECT_EQ(camera_.exposure_100us, 25);
+  {
+    std::lock_guard<std::mutex> lock(camera_.mutex);  // the handler wrote it on umockdev's thread
+    EXPECT_EQ(camera_.exposure_100us, 25);
+  }
   EXPECT_DOUBLE_EQ(cam->info().exposure_us, 2500);
   EXPECT_DOUBLE_EQ(cam->info().frame_rate_hz, 60);
 }
