@@ -18,14 +18,15 @@ Result<Preset> parse_preset(const std::string& t) {
   return InvalidArgument("preset: expected realtime|balanced|reference, got '" + t + "'");
 }
 
-// The values come from the trade table (docs/PERFORMANCE.md): each preset is the cheapest measured
-// configuration within its quality band.
+// The values come from the trade table (docs/PERFORMANCE.md). balanced first used FISTA, which
+// measured 29.7 dB worst-gaze F_PSNR (dominated: FISTA fits the fovea faster, at the periphery's
+// expense); it now uses SART, the table's `model: fast` point.
 PresetKnobs preset_knobs(Preset p) {
   switch (p) {
     case Preset::kRealtime:
       return {ModelKind::kFast, SolverKind::kFista, 5, 5, 700, 350, 3, 7, WeightKind::kStep};
     case Preset::kBalanced:
-      return {ModelKind::kFast, SolverKind::kFista, 30, 7, 1200, 600, 5, 7, WeightKind::kStep};
+      return {ModelKind::kFast, SolverKind::kSart, 30, 7, 1200, 600, 5, 7, WeightKind::kStep};
     case Preset::kReference:
       return {ModelKind::kExact, SolverKind::kSart, 100, 11, 1200, 600, 5, 7, WeightKind::kStep};
   }

@@ -16,7 +16,7 @@ namespace fro::solver {
 
 enum class Preset {
   kRealtime,   // streaming: the fast model, few iterations, a coarse retina
-  kBalanced,   // interactive: the fast model and the faster solver at the full retina
+  kBalanced,   // interactive: the fast model, SART, 30 iterations at the full retina
   kReference,  // the paper's offline problem: exact model, SART, 100 iterations, 11 x 11 samples
 };
 std::string to_string(Preset p);
