@@ -21,6 +21,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/calibration_file.h"
+#include "core/json_fields.h"
 #include "core/status.h"
 #include "optics/pupil_swim.h"
 #include "rig/config.h"
@@ -339,6 +340,35 @@ TEST_F(BadInputs, ASceneThatNamesItselfIsNotAPicture) {
     EXPECT_TRUE(contains(r.status().message(), std::string("self_rgbd.json: rgbd.") + field)) << r.status().message();
     EXPECT_TRUE(contains(r.status().message(), "not a PNG file")) << r.status().message();
   }
+}
+
+// --- numbers beyond a double (found by tests/reliability/mutate, not fixed) --------------------
+
+// nlohmann::json::parse throws json::out_of_range (406, "number overflow") for a number beyond a
+// double, such as 1e309; core/json_fields.cpp parse_json catches only json::parse_error, so the
+// exception escapes every strict reader built on it. Reached from outside: a control request
+// `{"cmd":"status","id":1e309}` aborts frod (SIGABRT, "terminate called after throwing"), and so
+// does a rig config or calibration file holding such a number. The fix is one catch in
+// core/json_fields.cpp (not ours): json::exception (or out_of_range) -> ParseError naming the
+// byte. Enable these with it.
+TEST_F(BadInputs, DISABLED_ANumberBeyondADoubleIsAParseErrorNotAnException) {
+  Result<nlohmann::json> json = Result<nlohmann::json>(InternalError("not parsed"));
+  ASSERT_NO_THROW(json = parse_json(R"({"depth_d": 1e309})", "big.json"));
+  EXPECT_EQ(json.status().code(), ErrorCode::kParse);
+  EXPECT_TRUE(contains(json.status().message(), "big.json")) << json.status().message();
+
+  Result<CalibrationFile> calibration = Result<CalibrationFile>(InternalError("not parsed"));
+  ASSERT_NO_THROW(calibration = parse_calibration(R"({"schema_version": 1e309})", "calib.json"));
+  EXPECT_EQ(calibration.status().code(), ErrorCode::kParse);
+
+  nlohmann::json with_marker = nlohmann::json::parse(rig::default_config_text());
+  with_marker["sim_stage_speedup"] = "OVERFLOW";
+  std::string config = with_marker.dump();
+  config.replace(config.find("\"OVERFLOW\""), 10, "-1e309");
+  write("rig.json", config);
+  Result<rig::RigConfig> parsed = Result<rig::RigConfig>(InternalError("not parsed"));
+  ASSERT_NO_THROW(parsed = rig::load_rig_config(path("rig.json")));
+  EXPECT_EQ(parsed.status().code(), ErrorCode::kParse);
 }
 
 }  // namespace
