@@ -71,8 +71,9 @@ for key in ("schema_version", "rig_id", "written_utc", "color"):
     if key not in new: sys.exit(f"calibration file lacks '{key}'")
 if new["schema_version"] != 1: sys.exit("schema_version %r" % new["schema_version"])
 if new["written_utc"] == old["written_utc"] and new != old: sys.exit("changed without a new written_utc")
-layers = new["color"].get("layers")
-if not isinstance(layers, list) or len(layers) != 2: sys.exit("color.layers is not 2 layers")
+layers = new["color"].get("results", {}).get("layers")
+if not isinstance(layers, list) or len(layers) != 2: sys.exit("color.results.layers is not 2 layers")
+if not isinstance(new.get("alignment"), dict): sys.exit("calibration file lacks the display alignment")
 EOF
   return 1
 }

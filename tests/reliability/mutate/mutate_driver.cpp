@@ -6,9 +6,13 @@
 //   mutate_driver CORPUS_DIR SECONDS [SEED [no-overflow]]
 // "no-overflow" leaves out the tokens 1e309 / -1e309, which reach a known finding (numbers beyond a
 // double throw out of core's parse_json; docs/RELIABILITY.md), so that a run can look past it.
-// Prints "<executions> inputs in <s> s from <n> seeds"; a crash ends the process (the input is
-// written to ./mutate-crash-input first).
+// Prints "<executions> inputs in <s> s from <n> seeds"; a crash ends the process. An abort (an
+// exception escaping a parser) writes the input to ./mutate-crash-input; the run is deterministic
+// for a seed, so any other finding is reproduced by running again with the same arguments.
+#include <unistd.h>
+
 #include <chrono>
+#include <csignal>
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
@@ -23,6 +27,16 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
 namespace {
 
 bool g_no_overflow = false;
+const std::string* g_current = nullptr;
+
+extern "C" void write_current_input(int) {
+  if (g_current) {
+    std::FILE* f = std::fopen("mutate-crash-input", "wb");
+    if (f) { std::fwrite(g_current->data(), 1, g_current->size(), f); std::fclose(f); }
+  }
+  std::signal(SIGABRT, SIG_DFL);
+  std::raise(SIGABRT);
+}
 
 std::string mutate(std::string s, std::mt19937_64& rng, const std::vector<std::string>& seeds) {
   static const char* kTokens[] = {"\"", "{", "}", "[", "]", ",", ":", "-1", "0", "1e309", "-1e309", "NaN",
@@ -62,6 +76,7 @@ int main(int argc, char** argv) {
   }
   if (seeds.empty()) seeds.push_back("{}");
   const double seconds = std::stod(argv[2]);
+  std::signal(SIGABRT, write_current_input);
   std::mt19937_64 rng(argc > 3 ? std::stoull(argv[3]) : 1);
   g_no_overflow = argc > 4 && std::string(argv[4]) == "no-overflow";
   const auto start = std::chrono::steady_clock::now();
@@ -70,11 +85,10 @@ int main(int argc, char** argv) {
   while (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() < seconds) {
     for (int batch = 0; batch < 64; ++batch, ++executions) {
       const std::string input = mutate(seeds[rng() % seeds.size()], rng, seeds);
-      std::ofstream("mutate-crash-input", std::ios::binary | std::ios::trunc) << input;
+      g_current = &input;
       LLVMFuzzerTestOneInput(reinterpret_cast<const uint8_t*>(input.data()), input.size());
     }
   }
-  std::filesystem::remove("mutate-crash-input");
   std::printf("%ld inputs in %.0f s from %zu seeds\n", executions, seconds, seeds.size());
   return 0;
 }
