@@ -31,6 +31,9 @@ Result<nlohmann::json> parse_json(std::string_view text, std::string_view what) 
     return nlohmann::json::parse(text.begin(), text.end());
   } catch (const nlohmann::json::parse_error& e) {
     return ParseError(std::string(what) + ": not valid JSON at byte " + std::to_string(e.byte) + ": " + e.what());
+  } catch (const nlohmann::json::exception& e) {
+    // e.g. out_of_range 406: a number beyond a double (1e309) is refused, not thrown past us.
+    return ParseError(std::string(what) + ": not valid JSON: " + e.what());
   }
 }
 

@@ -255,11 +255,17 @@ class ExactModel final : public ForwardModel {
 
   void adjoint(const float* y, float* x) const override {
     const std::int64_t n = cols(), nb = num_blocks();
-    std::fill(x, x + n, 0.f);
-#pragma omp parallel if (nb > 16)
+    // Each thread scatters a fixed range of blocks (static schedule) into its own copy, and the copies
+    // are added in thread order afterwards: float addition is not associative, so this is what makes
+    // the result identical run to run for a fixed thread count (a dynamic schedule or a critical
+    // section adds in whatever order the threads finish).
+    const int team = nb > 16 ? omp_get_max_threads() : 1;
+    std::vector<std::vector<float>> partial(static_cast<size_t>(team));
+#pragma omp parallel num_threads(team) if (team > 1)
     {
-      std::vector<float> local(static_cast<size_t>(n), 0.f);
-#pragma omp for schedule(dynamic) nowait
+      std::vector<float>& local = partial[static_cast<size_t>(omp_get_thread_num())];
+      local.assign(static_cast<size_t>(n), 0.f);
+#pragma omp for schedule(static)
       for (std::int64_t b = 0; b < nb; ++b) {
         const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
         if (precomputed_) {
@@ -270,10 +276,10 @@ class ExactModel final : public ForwardModel {
             const float* v = blk.val.data() + blk.val_ptr[r - r0];
             for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
               float* xs = local.data() + blk.runs[k].col;
-              const int n = blk.runs[k].len;
+              const int len = blk.runs[k].len;
 #pragma omp simd
-              for (int i = 0; i < n; ++i) xs[i] += v[i] * yr;
-              v += n;
+              for (int i = 0; i < len; ++i) xs[i] += v[i] * yr;
+              v += len;
             }
           }
         } else {
@@ -281,8 +287,13 @@ class ExactModel final : public ForwardModel {
             if (y[r] != 0.f) free_row_adjoint(r, y[r], local.data());
         }
       }
-#pragma omp critical
-      for (std::int64_t i = 0; i < n; ++i) x[i] += local[i];
+    }
+#pragma omp parallel for schedule(static) if (n > 32768 && team > 1)
+    for (std::int64_t i = 0; i < n; ++i) {
+      float sum = 0.f;
+      for (const std::vector<float>& p : partial)
+        if (!p.empty()) sum += p[static_cast<size_t>(i)];
+      x[i] = sum;
     }
   }
 

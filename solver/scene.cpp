@@ -102,9 +102,11 @@ std::vector<double> Scene::depths_d() const {
 Scene Scene::single_plane(cv::Mat img, double depth_d, std::optional<std::pair<double, double>> fov_deg) {
   Scene scene;
   ScenePlane plane;
-  LinearImage li = split_alpha(to_linear_float(img, false));
-  plane.color = li.color;
-  plane.alpha = li.alpha;
+  if (!img.empty()) {  // an empty picture stays empty, for validate() to refuse by name
+    LinearImage li = split_alpha(to_linear_float(img, false));
+    plane.color = li.color;
+    plane.alpha = li.alpha;
+  }
   plane.depth_d = depth_d;
   plane.fov_deg = fov_deg;
   scene.planes.push_back(std::move(plane));

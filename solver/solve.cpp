@@ -336,10 +336,28 @@ Result<std::unique_ptr<Solver>> Solver::create(const ProblemSpec& spec, const So
 
 namespace {
 
+// Sums term(i) over [0, n) in fixed chunks added in chunk order, so the bits are the same whatever
+// the thread count (an OpenMP reduction adds the threads' partial sums in the order they arrive).
+template <typename Term>
+double ordered_sum(std::int64_t n, Term&& term) {
+  constexpr std::int64_t kChunk = 16384;
+  const std::int64_t chunks = (n + kChunk - 1) / kChunk;
+  std::vector<double> partial(static_cast<size_t>(chunks), 0.0);
+#pragma omp parallel for schedule(static) if (n > 32768)
+  for (std::int64_t c = 0; c < chunks; ++c) {
+    double acc = 0;
+    const std::int64_t end = std::min(n, (c + 1) * kChunk);
+    for (std::int64_t i = c * kChunk; i < end; ++i) acc += term(i);
+    partial[static_cast<size_t>(c)] = acc;
+  }
+  double total = 0;
+  for (double p : partial) total += p;
+  return total;
+}
+
 double weighted_rms(const std::vector<float>& r, const std::vector<float>& w, double wt) {
-  double acc = 0;
-#pragma omp parallel for reduction(+ : acc) if (r.size() > 32768)
-  for (std::int64_t i = 0; i < static_cast<std::int64_t>(r.size()); ++i) acc += static_cast<double>(w[i]) * r[i] * r[i];
+  const double acc = ordered_sum(static_cast<std::int64_t>(r.size()),
+                                 [&](std::int64_t i) { return static_cast<double>(w[i]) * r[i] * r[i]; });
   return std::sqrt(acc / wt);
 }
 
@@ -485,13 +503,11 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
           }
         }
         correction();
-        double restart_dot = 0;
-#pragma omp parallel for reduction(+ : restart_dot) if (cols > 32768)
-        for (std::int64_t i = 0; i < cols; ++i) {
+        const double restart_dot = ordered_sum(cols, [&](std::int64_t i) {
           const float xn = std::clamp(extr[i] + lambda * grad[i], 0.f, 1.f);
           x[i] = xn;
-          if (ics[i] > 0) restart_dot += static_cast<double>(extr[i] - xn) * (xn - prev[i]) / ics[i];
-        }
+          return ics[i] > 0 ? static_cast<double>(extr[i] - xn) * (xn - prev[i]) / ics[i] : 0.0;
+        });
         double tn = (1 + std::sqrt(1 + 4 * t * t)) / 2;
         if (restart_dot > 0) tn = 1, t = 1;
         const float beta = static_cast<float>((t - 1) / tn);

@@ -167,11 +167,9 @@ TEST_F(BadInputs, DepthMapsWithImpossibleValuesAreRefusedNamingThePixel) {
 
 // --- images of 0 x 0 and of 100000 x 100000 ---------------------------------------------------
 
-// Found by this suite, not fixed (solver/ is not ours): Scene::single_plane of an empty cv::Mat
-// throws cv::Exception out of cv::pow (an empty Mat is CV_8U, taken as display-encoded) instead of
-// returning a scene validate() refuses. single_plane returns a Scene, not a Result, so the fix is in
-// solver/scene.cpp (skip the decode for an empty picture). Enable this test with the fix.
-TEST_F(BadInputs, DISABLED_SinglePlaneOfAnEmptyPictureIsAnErrorNotAnException) {
+// Found by this suite and fixed: Scene::single_plane of an empty cv::Mat threw cv::Exception out of
+// cv::pow instead of returning a scene validate() refuses.
+TEST_F(BadInputs, SinglePlaneOfAnEmptyPictureIsAnErrorNotAnException) {
   solver::Scene scene;
   ASSERT_NO_THROW(scene = solver::Scene::single_plane(cv::Mat(), 1.0));
   EXPECT_EQ(solver::validate(scene).code(), ErrorCode::kInvalidArgument);
@@ -342,16 +340,13 @@ TEST_F(BadInputs, ASceneThatNamesItselfIsNotAPicture) {
   }
 }
 
-// --- numbers beyond a double (found by tests/reliability/mutate, not fixed) --------------------
+// --- numbers beyond a double (found by tests/reliability/mutate, fixed) ------------------------
 
 // nlohmann::json::parse throws json::out_of_range (406, "number overflow") for a number beyond a
-// double, such as 1e309; core/json_fields.cpp parse_json catches only json::parse_error, so the
-// exception escapes every strict reader built on it. Reached from outside: a control request
-// `{"cmd":"status","id":1e309}` aborts frod (SIGABRT, "terminate called after throwing"), and so
-// does a rig config or calibration file holding such a number. The fix is one catch in
-// core/json_fields.cpp (not ours): json::exception (or out_of_range) -> ParseError naming the
-// byte. Enable these with it.
-TEST_F(BadInputs, DISABLED_ANumberBeyondADoubleIsAParseErrorNotAnException) {
+// double, such as 1e309; parse_json caught only json::parse_error, so a control request
+// `{"cmd":"status","id":1e309}` aborted frod, and a rig config or calibration file holding such a
+// number aborted it at start-up. parse_json now turns every json::exception into a ParseError.
+TEST_F(BadInputs, ANumberBeyondADoubleIsAParseErrorNotAnException) {
   Result<nlohmann::json> json = Result<nlohmann::json>(InternalError("not parsed"));
   ASSERT_NO_THROW(json = parse_json(R"({"depth_d": 1e309})", "big.json"));
   EXPECT_EQ(json.status().code(), ErrorCode::kParse);

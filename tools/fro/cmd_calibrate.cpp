@@ -14,6 +14,8 @@
 #include "core/calibration_file.h"
 #include "tools/cli/command.h"
 #include "tools/cli/parse.h"
+#include "rig/config.h"
+#include "rig/rig.h"
 #include "tools/fro/calibrate_sim_rig.h"
 
 namespace fro {
@@ -82,7 +84,7 @@ class CalibrateCommand final : public cli::Command {
   }
   void declare(cli::Options& o) override {
     o.positional("what", &what_, "axis | color", true);
-    o.option("--rig", &rig_, "The rig: sim[:seed=N,eye,noise=off,...] (a rig CONFIG file needs the rig/ library)");
+    o.option("--rig", &rig_, "The rig: a rig CONFIG file (JSON, docs/DAEMON.md), or sim[:seed=N,eye,noise=off,...]");
     o.flag("--eye", &eye_, "The eye variant: rotation axis 12.5 mm behind the pupil instead of 35 mm");
     o.flag("--interactive", &interactive_, "axis: move the front cross with the arrow keys (Enter accepts, Esc aborts)");
     o.option("--angles", &angles_, "axis: stage angles, deg (list or from:to:step)");
@@ -106,10 +108,18 @@ class CalibrateCommand final : public cli::Command {
   }
 
  private:
+  // The rig a calibration runs on: a simulated rig built from a sim spec, or the backends a rig
+  // config names (which may themselves be simulated). Truth exists only for simulated rigs.
+  struct Target {
+    std::unique_ptr<calib::SimRigBinding> sim_binding;
+    std::unique_ptr<rig::Rig> config_rig;
+    calib::RigIo io;
+    const sim::SimTruth* truth = nullptr;
+  };
+
+  bool rig_is_sim_spec() const { return rig_ == "sim" || rig_.rfind("sim:", 0) == 0; }
+
   Result<sim::SimOptions> sim_options(std::optional<uint64_t> seed) const {
-    if (rig_.rfind("sim", 0) != 0)
-      return Unsupported("--rig " + rig_ +
-                         ": rig config files need the rig/ library, which this build does not have yet; use --rig sim[:seed=N]");
     FRO_ASSIGN_OR_RETURN(sim::SimOptions o, sim::parse_sim_spec(rig_));
     if (eye_) o.eye = true;
     if (seed) o.seed = *seed;
@@ -118,13 +128,26 @@ class CalibrateCommand final : public cli::Command {
 
   Result<json> run_once(const cli::Context& ctx, std::optional<uint64_t> seed) {
     (void)ctx;
-    FRO_ASSIGN_OR_RETURN(sim::SimOptions so, sim_options(seed));
-    const std::string rig_id = seed ? "sim:seed=" + std::to_string(*seed) : rig_;
-    FRO_ASSIGN_OR_RETURN(auto binding, calib::bind_sim_rig(so, rig_id));
-    return what_ == "axis" ? axis(*binding) : color(*binding);
+    Target t;
+    if (rig_is_sim_spec()) {
+      FRO_ASSIGN_OR_RETURN(sim::SimOptions so, sim_options(seed));
+      const std::string rig_id = seed ? "sim:seed=" + std::to_string(*seed) : rig_;
+      FRO_ASSIGN_OR_RETURN(t.sim_binding, calib::bind_sim_rig(so, rig_id));
+      t.io = t.sim_binding->io;
+      t.truth = &t.sim_binding->rig->truth();
+    } else {
+      if (eye_) return InvalidArgument("--eye: only for a simulated rig (--rig sim...); a rig config names its own camera");
+      FRO_ASSIGN_OR_RETURN(rig::RigConfig config, rig::load_rig_config(rig_));
+      FRO_ASSIGN_OR_RETURN(t.config_rig, rig::Rig::open(config));
+      if (!t.config_rig->has_stage() && what_ == "axis")
+        return FailedPrecondition("--rig " + rig_ + ": the axis calibration turns the camera, and the config names no stage");
+      t.io = t.config_rig->rig_io();
+      if (t.config_rig->sim()) t.truth = &t.config_rig->sim()->truth();
+    }
+    return what_ == "axis" ? axis(t) : color(t);
   }
 
-  Result<json> axis(calib::SimRigBinding& b) {
+  Result<json> axis(Target& b) {
     calib::AxisCalibrationOptions o;
     if (!angles_.empty()) {
       FRO_ASSIGN_OR_RETURN(o.stage_angles_deg, cli::parse_range_or_list(angles_, "--angles"));
@@ -181,7 +204,10 @@ class CalibrateCommand final : public cli::Command {
       const double rel = std::hypot(rep.front_depth_std_d, rep.back_depth_std_d) / std::abs(gap);
       j["axis_std_with_depths_mm"] = std::hypot(cal.traced.axis_distance_mm.std_dev, cal.traced.axis_distance_mm.value * rel);
     }
-    const sim::SimTruth& t = b.rig->truth();
+    if (!out_.empty()) FRO_RETURN_IF_ERROR(write_section(b.io.rig_id, cal, std::nullopt));
+    if (!out_.empty()) j["file"] = out_;
+    if (!b.truth) return j;
+    const sim::SimTruth& t = *b.truth;
     const double r_true = t.camera.axis_distance_m * 1000.0;
     j["axis_mm_true"] = r_true;
     j["axis_err_mm"] = cal.traced.axis_distance_mm.value - r_true;
@@ -190,12 +216,10 @@ class CalibrateCommand final : public cli::Command {
     j["stage_offset_err_deg"] = cal.traced.stage_offset_deg.value - t.camera.stage_angle_offset_deg;
     j["layer_depths_true_d"] = {t.true_depth_d(static_cast<size_t>(cal.front_layer), b.io.layers),
                                 t.true_depth_d(static_cast<size_t>(cal.back_layer), b.io.layers)};
-    if (!out_.empty()) FRO_RETURN_IF_ERROR(write_section(b.io.rig_id, cal, std::nullopt));
-    if (!out_.empty()) j["file"] = out_;
     return j;
   }
 
-  Result<json> color(calib::SimRigBinding& b) {
+  Result<json> color(Target& b) {
     calib::ColorCalibrationOptions o;
     if (frames_ > 0) o.frames_averaged = frames_;
     if (!dots_.empty()) {
@@ -218,7 +242,6 @@ class CalibrateCommand final : public cli::Command {
       }
       layers.push_back(lj);
     }
-    const ColorTruthErrors e = color_errors(cal, b.rig->truth(), b.io.layers);
     json j = {{"class", "CALIBRATE_COLOR"},
               {"rig", b.io.rig_id},
               {"method", cal.method},
@@ -234,14 +257,16 @@ class CalibrateCommand final : public cli::Command {
               {"camera_px_per_panel_px", rep.fit.camera_px_per_panel_px},
               {"layers", layers},
               {"frames", rep.frames},
-              {"seconds", rep.seconds},
-              {"scale_err_max", e.scale_err_max},
-              {"offset_err_max_px", e.offset_err_max_px},
-              {"fringe_rms_px", e.fringe_rms_px},
-              {"fringe_rms_uncorrected_px", e.fringe_rms_uncorrected_px},
-              {"truth", b.rig->truth().to_json()}};
+              {"seconds", rep.seconds}};
     if (!out_.empty()) FRO_RETURN_IF_ERROR(write_section(b.io.rig_id, std::nullopt, cal));
     if (!out_.empty()) j["file"] = out_;
+    if (!b.truth) return j;
+    const ColorTruthErrors e = color_errors(cal, *b.truth, b.io.layers);
+    j["scale_err_max"] = e.scale_err_max;
+    j["offset_err_max_px"] = e.offset_err_max_px;
+    j["fringe_rms_px"] = e.fringe_rms_px;
+    j["fringe_rms_uncorrected_px"] = e.fringe_rms_uncorrected_px;
+    j["truth"] = b.truth->to_json();
     return j;
   }
 
@@ -304,9 +329,11 @@ class CalibrateCommand final : public cli::Command {
       std::snprintf(line, sizeof line, "stage offset    %.4f +- %.4f deg   residual rms %.4f px\n", j["stage_offset_deg"].get<double>(),
                     j["stage_offset_std_deg"].get<double>(), j["residual_rms_px"].get<double>());
       os << line;
-      std::snprintf(line, sizeof line, "truth           %.3f mm (error %+.3f mm), offset %.4f deg\n", j["axis_mm_true"].get<double>(),
-                    j["axis_err_mm"].get<double>(), j["stage_offset_true_deg"].get<double>());
-      os << line;
+      if (j.contains("axis_mm_true")) {  // simulated rigs only
+        std::snprintf(line, sizeof line, "truth           %.3f mm (error %+.3f mm), offset %.4f deg\n", j["axis_mm_true"].get<double>(),
+                      j["axis_err_mm"].get<double>(), j["stage_offset_true_deg"].get<double>());
+        os << line;
+      }
       std::snprintf(line, sizeof line, "%zu angles, %d frames, %.2f s", j["measurements"].size(), j["frames"].get<int>(),
                     j["seconds"].get<double>());
       os << line;
@@ -319,12 +346,16 @@ class CalibrateCommand final : public cli::Command {
           os << line;
         }
       }
-      std::snprintf(line, sizeof line, "residual rms %.3f px before, %.3f px after; fringe after correction %.3f px (measured %.3f)\n",
+      std::snprintf(line, sizeof line, "residual rms %.3f px before, %.3f px after; fringe measured after correction %.3f px\n",
                     j["residual_rms_before_px"].get<double>(), j["residual_rms_after_px"].get<double>(),
-                    j["fringe_rms_px"].get<double>(), j["fringe_rms_measured_px"].get<double>());
+                    j["fringe_rms_measured_px"].get<double>());
       os << line;
-      std::snprintf(line, sizeof line, "errors: scale %.2e, offset %.3f px; %d frames, %.2f s", j["scale_err_max"].get<double>(),
-                    j["offset_err_max_px"].get<double>(), j["frames"].get<int>(), j["seconds"].get<double>());
+      if (j.contains("scale_err_max")) {  // simulated rigs only
+        std::snprintf(line, sizeof line, "against truth: scale %.2e, offset %.3f px, fringe %.3f px\n", j["scale_err_max"].get<double>(),
+                      j["offset_err_max_px"].get<double>(), j["fringe_rms_px"].get<double>());
+        os << line;
+      }
+      std::snprintf(line, sizeof line, "%d frames, %.2f s", j["frames"].get<int>(), j["seconds"].get<double>());
       os << line;
     }
     return os.str();
