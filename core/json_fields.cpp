@@ -57,6 +57,14 @@ void JsonFields::fail(const std::string& key, const std::string& problem) {
   if (status_.ok()) status_ = ParseError(child_path(key) + ": " + problem);
 }
 
+void JsonFields::check_choice(const std::string& key, const std::string& value, std::initializer_list<const char*> choices) {
+  for (const char* c : choices)
+    if (value == c) return;
+  std::string list;
+  for (const char* c : choices) list += (list.empty() ? "" : ", ") + std::string(c);
+  fail(key, "must be one of " + list + ", got '" + value + "'");
+}
+
 const nlohmann::json* JsonFields::find(const std::string& key, bool required) {
   read_.insert(key);
   if (!status_.ok()) return nullptr;

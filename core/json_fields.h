@@ -3,6 +3,7 @@
 // reader never asked for are refused, so a misspelt key is an error rather than a silent default.
 #pragma once
 
+#include <initializer_list>
 #include <limits>
 #include <optional>
 #include <set>
@@ -51,6 +52,8 @@ class JsonFields {
 
   // Records an error about `key` found by the caller's own checks.
   void fail(const std::string& key, const std::string& problem);
+  // Records an error unless `value` is one of `choices`, naming them all.
+  void check_choice(const std::string& key, const std::string& value, std::initializer_list<const char*> choices);
   // The path of a child, for nested readers: "planes[2]" or "camera.sensor".
   std::string child_path(const std::string& key) const;
   std::string child_path(const std::string& key, size_t index) const;

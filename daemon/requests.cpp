@@ -8,15 +8,6 @@ namespace fro::daemon {
 
 namespace {
 
-// One of `choices`, naming them when it is not.
-void check_choice(JsonFields& f, const std::string& key, const std::string& value, std::initializer_list<const char*> choices) {
-  for (const char* c : choices)
-    if (value == c) return;
-  std::string list;
-  for (const char* c : choices) list += (list.empty() ? "" : ", ") + std::string(c);
-  f.fail(key, "must be one of " + list + ", got '" + value + "'");
-}
-
 std::vector<std::string> strings_of(JsonFields& f, const std::string& key) {
   std::vector<std::string> out;
   if (!f.has(key)) {
@@ -88,13 +79,13 @@ Result<SolveRequest> parse_solve(const Request& r) {
   FRO_REQUEST_FIELDS(r);
   SolveRequest q;
   q.method = f.string_or("method", "fro");
-  if (f.ok()) check_choice(f, "method", q.method, {"fro", "ro", "lfs", "blend"});
+  if (f.ok()) f.check_choice("method", q.method, {"fro", "ro", "lfs", "blend"});
   q.weights = f.string_or("weights", "");
-  if (f.ok() && !q.weights.empty()) check_choice(f, "weights", q.weights, {"uniform", "step", "acuity"});
+  if (f.ok() && !q.weights.empty()) f.check_choice("weights", q.weights, {"uniform", "step", "acuity"});
   q.preset = f.string_or("preset", "");
-  if (f.ok() && !q.preset.empty()) check_choice(f, "preset", q.preset, {"quality", "realtime"});
+  if (f.ok() && !q.preset.empty()) f.check_choice("preset", q.preset, {"quality", "realtime"});
   q.model = f.string_or("model", "");
-  if (f.ok() && !q.model.empty()) check_choice(f, "model", q.model, {"exact", "fast"});
+  if (f.ok() && !q.model.empty()) f.check_choice("model", q.model, {"exact", "fast"});
   q.iterations = f.integer_or("iters", 0, {0, 10000});
   q.out_dir = f.string_or("out_dir", "");
   q.evaluate = f.boolean_or("evaluate", false);
@@ -107,11 +98,11 @@ Result<ShowRequest> parse_show(const Request& r) {
   FRO_REQUEST_FIELDS(r);
   ShowRequest q;
   q.what = f.string_or("what", "solution");
-  if (f.ok()) check_choice(f, "what", q.what, {"solution", "pattern", "black"});
+  if (f.ok()) f.check_choice("what", q.what, {"solution", "pattern", "black"});
   q.method = f.string_or("method", "");
-  if (f.ok() && !q.method.empty()) check_choice(f, "method", q.method, {"fro", "ro", "lfs", "blend"});
+  if (f.ok() && !q.method.empty()) f.check_choice("method", q.method, {"fro", "ro", "lfs", "blend"});
   q.pattern = f.string_or("pattern", "cross");
-  if (f.ok()) check_choice(f, "pattern", q.pattern, {"cross", "dots", "flat"});
+  if (f.ok()) f.check_choice("pattern", q.pattern, {"cross", "dots", "flat"});
   FRO_RETURN_IF_ERROR(f.finish());
   return q;
 }
@@ -120,7 +111,7 @@ Result<StreamStartRequest> parse_stream_start(const Request& r) {
   FRO_REQUEST_FIELDS(r);
   StreamStartRequest q;
   q.source = f.string_or("source", "still");
-  if (f.ok()) check_choice(f, "source", q.source, {"still", "animated", "sequence"});
+  if (f.ok()) f.check_choice("source", q.source, {"still", "animated", "sequence"});
   q.sequence_dir = f.string_or("sequence_dir", "");
   if (f.ok() && q.source == "sequence" && q.sequence_dir.empty()) f.fail("sequence_dir", "required when source is 'sequence'");
   q.fps = f.number_or("fps", 0, {0, 240});
@@ -143,7 +134,7 @@ Result<AxisKeyRequest> parse_axis_key(const Request& r) {
   FRO_REQUEST_FIELDS(r);
   AxisKeyRequest q;
   q.key = f.string("key");
-  if (f.ok()) check_choice(f, "key", q.key, {"left", "right", "up", "down", "enter", "esc"});
+  if (f.ok()) f.check_choice("key", q.key, {"left", "right", "up", "down", "enter", "esc"});
   q.coarse = f.boolean_or("coarse", false);
   FRO_RETURN_IF_ERROR(f.finish());
   return q;
@@ -164,7 +155,7 @@ Result<SweepRequest> parse_sweep(const Request& r) {
   q.focus_d = numbers_or_empty(f, "focus_d", {0, 20});
   q.methods = strings_of(f, "methods");
   for (const auto& m : q.methods)
-    if (f.ok()) check_choice(f, "methods", m, {"fro", "ro", "lfs", "blend"});
+    if (f.ok()) f.check_choice("methods", m, {"fro", "ro", "lfs", "blend"});
   q.out_dir = f.string("out_dir");
   if (f.ok() && q.angles_deg.empty()) f.fail("angles_deg", "must name at least one angle");
   if (f.ok() && q.angles_deg.size() * std::max<size_t>(1, q.focus_d.size()) * std::max<size_t>(1, q.methods.size()) > 4096)
@@ -177,7 +168,7 @@ Result<StageRequest> parse_stage(const Request& r) {
   FRO_REQUEST_FIELDS(r);
   StageRequest q;
   q.action = f.string("action");
-  if (f.ok()) check_choice(f, "action", q.action, {"status", "home", "move", "move_by", "stop"});
+  if (f.ok()) f.check_choice("action", q.action, {"status", "home", "move", "move_by", "stop"});
   if (q.action == "move" || q.action == "move_by") q.angle_deg = f.number("angle_deg", {-360, 360});
   FRO_RETURN_IF_ERROR(f.finish());
   return q;
@@ -210,9 +201,9 @@ Result<SimFaultRequest> parse_sim_fault(const Request& r) {
   FRO_REQUEST_FIELDS(r);
   SimFaultRequest q;
   q.device = f.string("device");
-  if (f.ok()) check_choice(f, "device", q.device, {"camera", "stage"});
+  if (f.ok()) f.check_choice("device", q.device, {"camera", "stage"});
   q.action = f.string("action");
-  if (f.ok()) check_choice(f, "action", q.action, {"unplug", "replug"});
+  if (f.ok()) f.check_choice("action", q.action, {"unplug", "replug"});
   FRO_RETURN_IF_ERROR(f.finish());
   return q;
 }

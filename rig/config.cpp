@@ -9,14 +9,6 @@ namespace fro::rig {
 
 namespace {
 
-void check_choice(JsonFields& f, const std::string& key, const std::string& value, std::initializer_list<const char*> choices) {
-  for (const char* c : choices)
-    if (value == c) return;
-  std::string list;
-  for (const char* c : choices) list += (list.empty() ? "" : ", ") + std::string(c);
-  f.fail(key, "must be one of " + list + ", got '" + value + "'");
-}
-
 void check_uri(JsonFields& f, const std::string& key, const std::string& uri, bool may_be_empty) {
   if (uri.empty()) {
     if (!may_be_empty) f.fail(key, "must not be empty");
@@ -113,16 +105,16 @@ Status parse_eye(const nlohmann::json& j, const std::string& path, EyeConfig& e)
 Status parse_solver(const nlohmann::json& j, const std::string& path, SolverConfig& s) {
   JsonFields f(j, path);
   const std::string preset = f.string_or("preset", s.preset);
-  check_choice(f, "preset", preset, {"realtime", "quality"});
+  f.check_choice("preset", preset, {"realtime", "quality"});
   if (f.ok()) s = solver_preset(s, preset);
   s.method = f.string_or("method", s.method);
-  check_choice(f, "method", s.method, {"fro", "ro", "lfs", "blend"});
+  f.check_choice("method", s.method, {"fro", "ro", "lfs", "blend"});
   s.weights = f.string_or("weights", s.weights);
-  check_choice(f, "weights", s.weights, {"uniform", "step", "acuity"});
+  f.check_choice("weights", s.weights, {"uniform", "step", "acuity"});
   s.model = f.string_or("model", s.model);
-  check_choice(f, "model", s.model, {"exact", "fast"});
+  f.check_choice("model", s.model, {"exact", "fast"});
   s.solver = f.string_or("solver", s.solver);
-  check_choice(f, "solver", s.solver, {"sart", "fista"});
+  f.check_choice("solver", s.solver, {"sart", "fista"});
   s.iterations = f.integer_or("iters", s.iterations, {1, 10000});
   if (f.has("gazes_deg")) s.gazes_deg = f.numbers("gazes_deg", {-89, 89});
   else (void)f.string_or("gazes_deg", "");
