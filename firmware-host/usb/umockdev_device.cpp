@@ -10,6 +10,7 @@
 #include <cstring>
 #include <deque>
 #include <mutex>
+#include <set>
 
 namespace fro::firmware {
 namespace {
@@ -45,6 +46,7 @@ std::vector<uint8_t> descriptors(uint16_t vid, uint16_t pid) {
 struct QueuedUrb {
   UMockdevIoctlData* urb = nullptr;     // owned ref
   UMockdevIoctlData* buffer = nullptr;  // owned ref (may be null for a zero-length transfer)
+  const UMockdevIoctlClient* owner = nullptr;  // the connection (fd) that submitted it
 };
 
 void release(QueuedUrb& q) {
@@ -67,6 +69,11 @@ struct UmockdevUsbDevice::Impl {
   std::deque<QueuedUrb> completed;  // OUT transfers done, waiting to be reaped
   std::deque<QueuedUrb> pending_in;  // IN transfers waiting for device data
   std::deque<QueuedUrb> discarded;
+  // Connections (open fds) of the device as it was before remove(): like the kernel, every call
+  // on them fails with ENODEV, except that the URBs they had in flight (orphaned) are reaped with
+  // -ENODEV. Dropping those URBs instead would leave libusb waiting for them forever.
+  std::set<const UMockdevIoctlClient*> live_clients, stale_clients;
+  std::deque<QueuedUrb> orphaned;
   Counters counters;
 
   ~Impl() {
@@ -75,7 +82,7 @@ struct UmockdevUsbDevice::Impl {
       umockdev_testbed_remove_device(testbed, syspath.c_str());
     }
     std::lock_guard lock(mutex);
-    for (auto* q : {&completed, &pending_in, &discarded})
+    for (auto* q : {&completed, &pending_in, &discarded, &orphaned})
       for (auto& u : *q) release(u);
     // The testbed first: it owns the thread that calls the handler.
     if (testbed) g_object_unref(testbed);
@@ -95,6 +102,7 @@ struct UmockdevUsbDevice::Impl {
     const gulong request = umockdev_ioctl_client_get_request(client);
     UMockdevIoctlData* arg = umockdev_ioctl_client_get_arg(client);
     std::lock_guard lock(mutex);
+    if (stale_clients.count(client)) return handle_stale(client, request, arg);
     const bool ours = request == USBDEVFS_SUBMITURB || request == USBDEVFS_REAPURBNDELAY || request == USBDEVFS_REAPURB ||
                       request == USBDEVFS_DISCARDURB || request == USBDEVFS_GET_CAPABILITIES;
     if (!model->plugged() && (ours || request == USBDEVFS_CLAIMINTERFACE)) {
@@ -124,6 +132,7 @@ struct UmockdevUsbDevice::Impl {
       }
       case USBDEVFS_SUBMITURB: {
         QueuedUrb q;
+        q.owner = client;
         q.urb = umockdev_ioctl_data_resolve(arg, 0, sizeof(usbdevfs_urb), nullptr);
         if (!q.urb) return FALSE;
         usbdevfs_urb urb;
@@ -204,6 +213,22 @@ struct UmockdevUsbDevice::Impl {
     }
   }
 
+  // A call on an fd opened before the last remove(): the kernel's answer for a vanished device.
+  gboolean handle_stale(UMockdevIoctlClient* client, gulong request, UMockdevIoctlData* arg) {
+    if (request == USBDEVFS_REAPURBNDELAY || request == USBDEVFS_REAPURB) {
+      for (auto it = orphaned.begin(); it != orphaned.end(); ++it) {
+        if (it->owner != client) continue;
+        QueuedUrb q = *it;
+        orphaned.erase(it);
+        finish_urb(q, -ENODEV, 0);
+        return reap(client, arg, q);
+      }
+    }
+    ++counters.enodev;
+    umockdev_ioctl_client_complete(client, -1, ENODEV);
+    return TRUE;
+  }
+
   // Hands `q` back through the reap ioctl's pointer argument; its data flushes to the client.
   gboolean reap(UMockdevIoctlClient* client, UMockdevIoctlData* arg, QueuedUrb& q) {
     UMockdevIoctlData* ptr = umockdev_ioctl_data_resolve(arg, 0, sizeof(void*), nullptr);
@@ -257,6 +282,24 @@ namespace {
 gboolean on_handle_ioctl(UMockdevIoctlBase*, UMockdevIoctlClient* client, gpointer user_data) {
   return static_cast<UmockdevUsbDevice::Impl*>(user_data)->handle(client);
 }
+void on_client_connected(UMockdevIoctlBase*, UMockdevIoctlClient* client, gpointer user_data) {
+  auto* impl = static_cast<UmockdevUsbDevice::Impl*>(user_data);
+  std::lock_guard lock(impl->mutex);
+  impl->stale_clients.erase(client);  // a new connection, even where an old one's memory was reused
+  impl->live_clients.insert(client);
+}
+void on_client_vanished(UMockdevIoctlBase*, UMockdevIoctlClient* client, gpointer user_data) {
+  auto* impl = static_cast<UmockdevUsbDevice::Impl*>(user_data);
+  std::lock_guard lock(impl->mutex);
+  impl->live_clients.erase(client);
+  impl->stale_clients.erase(client);
+  // Its fd is closed: the URBs it never reaped die with it (their memory is the client's).
+  std::erase_if(impl->orphaned, [&](QueuedUrb& q) {
+    if (q.owner != client) return false;
+    release(q);
+    return true;
+  });
+}
 }  // namespace
 
 bool UmockdevUsbDevice::in_mock_environment() {
@@ -280,6 +323,8 @@ Result<std::unique_ptr<UmockdevUsbDevice>> UmockdevUsbDevice::create(std::shared
   impl->testbed = umockdev_testbed_new();
   impl->handler = umockdev_ioctl_base_new();
   g_signal_connect(impl->handler, "handle-ioctl", G_CALLBACK(on_handle_ioctl), impl.get());
+  g_signal_connect(impl->handler, "client-connected", G_CALLBACK(on_client_connected), impl.get());
+  g_signal_connect(impl->handler, "client-vanished", G_CALLBACK(on_client_vanished), impl.get());
   FRO_RETURN_IF_ERROR(impl->add_device());
   return std::unique_ptr<UmockdevUsbDevice>(new UmockdevUsbDevice(std::move(impl)));
 }
@@ -293,8 +338,11 @@ Status UmockdevUsbDevice::remove() {
   umockdev_testbed_remove_device(impl_->testbed, impl_->syspath.c_str());
   impl_->present = false;
   std::lock_guard lock(impl_->mutex);
-  for (auto* q : {&impl_->completed, &impl_->pending_in, &impl_->discarded}) {
-    for (auto& u : *q) release(u);
+  // The fds open now belong to the removed device; their URBs stay theirs, to be reaped.
+  impl_->stale_clients.insert(impl_->live_clients.begin(), impl_->live_clients.end());
+  impl_->live_clients.clear();
+  for (auto* q : {&impl_->discarded, &impl_->completed, &impl_->pending_in}) {
+    for (auto& u : *q) impl_->orphaned.push_back(u);
     q->clear();
   }
   return Status::Ok();

@@ -105,7 +105,13 @@ TEST_F(UsbUmockdev, ADeviceThatNeverAnswersTimesOut) {
   EXPECT_TRUE((*dev)->status().ok());
 }
 
-TEST_F(UsbUmockdev, UnplugMidMoveReconnectsAfterReplugAndReReadsState) {
+// The cable is pulled mid-move, then put back. `bus_first` removes the node before the firmware
+// notices, so the transfer libusb has in flight can only end through the emulated kernel's
+// "reap after disconnect" (-ENODEV); a lost URB would hang libusb here (CI saw it under ASan).
+class UsbUmockdevUnplug : public UsbUmockdev, public ::testing::WithParamInterface<bool> {};
+
+TEST_P(UsbUmockdevUnplug, MidMoveReconnectsAfterReplugAndReReadsState) {
+  const bool bus_first = GetParam();
   firmware::RigDeviceOptions o;
   o.reconnect_timeout = std::chrono::milliseconds(3000);
   o.reconnect_interval = std::chrono::milliseconds(20);
@@ -114,10 +120,11 @@ TEST_F(UsbUmockdev, UnplugMidMoveReconnectsAfterReplugAndReReadsState) {
   ASSERT_TRUE((*dev)->home().ok());
   Result<RigDevice::StartedMove> m = (*dev)->start_move_to(50.0);  // 2.75 s simulated, ~140 ms real
   ASSERT_TRUE(m.ok()) << m.status().to_string();
-  std::thread cable([this] {
+  std::thread cable([this, bus_first] {
     std::this_thread::sleep_for(std::chrono::milliseconds(40));
+    if (bus_first) ASSERT_TRUE(usb_->remove().ok());
     fw_->unplug();
-    ASSERT_TRUE(usb_->remove().ok());
+    if (!bus_first) ASSERT_TRUE(usb_->remove().ok());
     std::this_thread::sleep_for(std::chrono::milliseconds(150));
     ASSERT_TRUE(usb_->add().ok());
     fw_->replug();
@@ -128,12 +135,18 @@ TEST_F(UsbUmockdev, UnplugMidMoveReconnectsAfterReplugAndReReadsState) {
   EXPECT_EQ(r.status().code(), ErrorCode::kDisconnected);
   EXPECT_NE(r.status().message().find("reconnected: the stage is at"), std::string::npos) << r.status().message();
   EXPECT_GE((*dev)->stats().reconnects, 1u);
+  EXPECT_GT(usb_->counters().enodev, 0u);
   EXPECT_FALSE((*dev)->last_status().moving);
   EXPECT_TRUE((*dev)->last_status().homed);
   EXPECT_LT((*dev)->last_status().position_deg, 50.0);
   Result<firmware::MoveReport> again = (*dev)->move_to(2.0);
   ASSERT_TRUE(again.ok()) << again.status().to_string();
 }
+
+INSTANTIATE_TEST_SUITE_P(CableOrder, UsbUmockdevUnplug, ::testing::Bool(),
+                         [](const ::testing::TestParamInfo<bool>& info) {
+                           return info.param ? std::string("BusRemovedFirst") : std::string("FirmwareUnpluggedFirst");
+                         });
 
 TEST_F(UsbUmockdev, TheTrueAngleCanBeReadFromAnotherThreadDuringAMove) {
   // What the sim camera does: it samples the stage's true angle on its own thread while the
