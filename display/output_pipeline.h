@@ -28,10 +28,11 @@ struct OutputPipelineOptions {
   std::vector<PanelOutputConfig> panels;  // one per layer, in layer order
   TransferFunction transfer = TransferFunction::kSrgb;
   DitherMode dither = DitherMode::kNone;
-  // OpenMP threads for a frame (0: OpenMP's default). One by default: on the shared 2-core dev
-  // machine two threads ran 2.4x slower in wall time, OpenMP's spinning barriers competing with
-  // every other process (docs/BENCHMARKS.md); give more where cores are free.
-  int threads = 1;
+  // OpenMP threads for a frame (0: OpenMP's default). Two: on the idle 2-core machine they bring
+  // align + encode + present of two 700 x 350 panels from 4.8 ms to 2.7 ms a frame, under the 4 ms
+  // the display may take (docs/BENCHMARKS.md). On an oversubscribed machine one thread is faster
+  // (OpenMP's spinning barriers compete with every other process): set 1 there.
+  int threads = 2;
 };
 Status validate(const OutputPipelineOptions& options);
 

@@ -46,7 +46,7 @@ class ShowCommand final : public cli::Command {
     o.option("--frames", &frames_, "Present the frame this many times, paced at --rate-hz (measures the stream)");
     o.option("--rate-hz", &rate_hz_, "Display slot rate for pacing and missed-frame counting");
     o.option("--hold-s", &hold_s_, "Keep the last frame on the panels this long before exiting");
-    o.option("--threads", &threads_, "OpenMP threads for align+encode (0: OpenMP's default)");
+    o.option("--threads", &threads_, "OpenMP threads for align+encode (0: OpenMP's default; 1 on a busy machine)");
     o.option("--sim", &sim_spec_, "The simulated rig behind sim:N panels (sim/rig.h spec, e.g. sim:seed=3)");
   }
 
@@ -225,7 +225,7 @@ class ShowCommand final : public cli::Command {
 
   std::vector<std::string> panels_;
   std::string layers_dir_, pattern_, channel_, at_, calibration_, mirror_x_, transfer_ = "srgb", dither_ = "none", sim_spec_ = "sim";
-  int pattern_layer_ = -1, frames_ = 1, threads_ = 1;
+  int pattern_layer_ = -1, frames_ = 1, threads_ = 2;
   double level_ = 1.0, period_px_ = 16.0, angle_deg_ = 0.0, rate_hz_ = 60.0, hold_s_ = 0.0;
 };
 
