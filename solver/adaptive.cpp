@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <numeric>
 
 #include <opencv2/core.hpp>
@@ -68,6 +69,8 @@ Status validate(const AdaptiveOptions& o) {
   if (!(o.empty_margin_deg >= 0 && std::isfinite(o.empty_margin_deg))) return InvalidArgument("adaptive: empty_margin_deg must be >= 0");
   if (o.probe_width < 2 || o.probe_height < 2 || o.probe_width > 4096 || o.probe_height > 4096)
     return InvalidArgument("adaptive: probe_width and probe_height must lie in [2, 4096]");
+  if (!(o.min_covered_for_scene_choices >= 0 && o.min_covered_for_scene_choices <= 1))
+    return InvalidArgument("adaptive: min_covered_for_scene_choices must lie in [0, 1]");
   return Status::Ok();
 }
 
@@ -125,20 +128,33 @@ nlohmann::json AdaptivePlan::to_json() const {
           {"full_rows", full_rows},
           {"rows", rows},
           {"work_ratio", work_ratio},
-          {"limits", limits}};
+          {"limits", limits},
+          {"notes", notes}};
 }
 
 Result<AdaptivePlan> plan_adaptive(const Scene& scene, const ProblemSpec& spec, const SolveOptions& options,
-                                   const AdaptiveOptions& o) {
+                                   const AdaptiveOptions& requested) {
   FRO_RETURN_IF_ERROR(validate(scene));
   FRO_RETURN_IF_ERROR(validate(spec));
   FRO_RETURN_IF_ERROR(validate(options));
-  FRO_RETURN_IF_ERROR(validate(o));
+  FRO_RETURN_IF_ERROR(validate(requested));
+  // The planning walks the full problem's rows: refuse one that could never be set up first.
+  FRO_RETURN_IF_ERROR(estimate_memory(spec, options, scene.channels()).status());
   AdaptivePlan plan;
   plan.spec = spec;
   plan.options = options;
   plan.channels = scene.channels();
-  plan.histogram = visible_depth_histogram(scene, spec.stack, o);
+  plan.histogram = visible_depth_histogram(scene, spec.stack, requested);
+  AdaptiveOptions o = requested;
+  if (plan.histogram.covered < requested.min_covered_for_scene_choices &&
+      (requested.select_focal_depths || requested.select_pupil_samples)) {
+    o.select_focal_depths = o.select_pupil_samples = false;
+    char text[200];
+    std::snprintf(text, sizeof text,
+                  "the scene covers %.1f %% of the field, under %.0f %%: every focal depth and the full pupil sampling are kept",
+                  100.0 * plan.histogram.covered, 100.0 * requested.min_covered_for_scene_choices);
+    plan.notes.push_back(text);
+  }
   plan.candidate_focal_d = resolve_focal_depths(spec, &scene);
   std::vector<double> cand = plan.candidate_focal_d;
   std::sort(cand.begin(), cand.end());

@@ -43,6 +43,12 @@ struct AdaptiveOptions {
   double empty_level = 1e-3;
   // Extra angle around the fovea when deciding that a view is empty (pupil swim, blur), degrees.
   double empty_margin_deg = 1.5;
+  // A scene covering less of the field than this (DepthHistogram::covered) keeps every candidate
+  // focal depth and the full pupil sampling; only the empty-view and channel choices apply. Why:
+  // on an object filling 10 % of the field on black, fitting its one depth lost 1.37 dB and two
+  // pupil samples instead of eleven 0.13 dB of worst-gaze F_PSNR, skipping the empty views nothing
+  // (docs/PERFORMANCE.md). 0 lets every choice apply to every scene; fro solve's auto uses 0.5.
+  double min_covered_for_scene_choices = 0;
   // Directions sampled over the rig's field for the histogram and the emptiness test.
   int probe_width = 190, probe_height = 95;
 };
@@ -79,6 +85,7 @@ struct AdaptivePlan {
   // Work relative to the full problem (rows x pupil samples), a model-independent estimate.
   double work_ratio = 1;
   std::vector<std::string> limits;  // what could not be modelled away, and the solver hook it needs
+  std::vector<std::string> notes;   // choices the plan declined, and why
 
   nlohmann::json to_json() const;
 };

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -89,6 +90,43 @@ TEST_F(CommandsTest, SolveWritesTheFolderAndReportsTheIssuesKeys) {
   EXPECT_EQ(cj["class"], "CONTRAST");
   EXPECT_TRUE(cj["peak_d"].is_number());
   EXPECT_TRUE(fs::exists(dir_ / "c.png"));
+}
+
+TEST_F(CommandsTest, APresetSetsTheKnobsAndExplicitFlagsOverrideIt) {
+  int rc = 0;
+  const std::string out =
+      run(bin_ + " solve --scene " + scene() + small() + "--preset realtime --iters 2 --metrics-pupil-samples 0 --out " + dir_.string() +
+              " --json",
+          &rc);
+  ASSERT_EQ(rc, 0) << out;
+  const auto j = nlohmann::json::parse(out);
+  EXPECT_EQ(j["preset"]["preset"], "realtime");
+  EXPECT_EQ(j["summary"]["model"], "fast");     // from the preset
+  EXPECT_EQ(j["summary"]["solver"], "fista");   // from the preset
+  EXPECT_EQ(j["summary"]["iterations"], 2);     // --iters overrides the preset's 5
+  // The default --adaptive auto reports its plan; --pupil-samples 3 caps what it may choose.
+  ASSERT_TRUE(j["adaptive"].is_object());
+  EXPECT_LE(j["adaptive"]["pupil_samples"].get<int>(), 3);
+  EXPECT_FALSE(j["adaptive"]["focal_depths_d"].empty());
+  const auto sol = nlohmann::json::parse(std::ifstream(dir_ / "solution.json"));
+  EXPECT_EQ(sol["preset"]["preset"], "realtime");
+}
+
+TEST_F(CommandsTest, AdaptiveOffSolvesTheFullProblem) {
+  int rc = 0;
+  const std::string out = run(bin_ + " solve --scene " + scene() + small() + "--iters 2 --adaptive off --metrics-pupil-samples 0 --out " +
+                                  dir_.string() + " --json",
+                              &rc);
+  ASSERT_EQ(rc, 0) << out;
+  const auto j = nlohmann::json::parse(out);
+  EXPECT_TRUE(j["adaptive"].is_null());
+  EXPECT_TRUE(j["preset"].is_null());
+  EXPECT_EQ(j["summary"]["model"], "exact");  // the defaults without a preset
+  EXPECT_EQ(j["summary"]["solver"], "sart");
+  for (const char* bad : {"--preset fastest", "--adaptive maybe"}) {
+    EXPECT_TRUE(run(bin_ + " solve --scene " + scene() + small() + bad + " --out " + dir_.string() + " --json", &rc).empty()) << bad;
+    EXPECT_EQ(rc, 1) << bad;
+  }
 }
 
 TEST_F(CommandsTest, ErrorsGoToStderrWithNothingOnStdout) {

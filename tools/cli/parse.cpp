@@ -46,6 +46,21 @@ Result<std::vector<double>> parse_list(const std::string& text, const std::strin
   return out;
 }
 
+Result<std::vector<std::string>> parse_names(const std::string& text, const std::string& option) {
+  std::vector<std::string> out;
+  if (text.empty()) return out;
+  size_t start = 0;
+  while (true) {
+    const size_t comma = text.find(',', start);
+    std::string item = text.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    if (item.empty()) return InvalidArgument(option + ": empty item in '" + text + "'");
+    out.push_back(std::move(item));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return out;
+}
+
 Result<std::vector<double>> parse_range_or_list(const std::string& text, const std::string& option) {
   const size_t c1 = text.find(':');
   if (c1 == std::string::npos) return parse_list(text, option);

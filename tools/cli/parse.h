@@ -17,6 +17,8 @@ Result<std::pair<double, double>> parse_pair(const std::string& text, const std:
 Result<std::pair<int, int>> parse_size(const std::string& text, const std::string& option);
 // "1.0,0.4" -> {1.0, 0.4}.
 Result<std::vector<double>> parse_list(const std::string& text, const std::string& option);
+// "a,b" -> {"a", "b"}; "" -> {}. Empty items ("a,,b") are refused.
+Result<std::vector<std::string>> parse_names(const std::string& text, const std::string& option);
 // "-15:15:5" -> {-15, -10, ..., 15}; also accepts a plain list "0,5,10".
 Result<std::vector<double>> parse_range_or_list(const std::string& text, const std::string& option);
 

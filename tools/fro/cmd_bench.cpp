@@ -9,6 +9,7 @@
 //   adaptive       --adaptive against the full model on the four scenes of the issue (one plane, an
 //                  object on 10 % of the field, full-field RGB-D, a sequence where a small region
 //                  changes), at --adaptive-size (quarter, half or full of the offline size)
+#include <algorithm>
 #include <cstdio>
 #include <sstream>
 
@@ -54,6 +55,10 @@ class BenchCommand final : public cli::Command {
     o.option("--case", &case_, "offline | offline_exact | realtime | adaptive | all (all = the first three)");
     o.option("--adaptive-size", &adaptive_size_, "adaptive: quarter (layers 175x88, retina 300x150) | half (350x175, 600x300) | full");
     o.option("--model", &model_, "adaptive: exact | fast");
+    o.option("--adaptive-scenes", &adaptive_scenes_,
+             "adaptive: scenes to run, a list of single_plane, object_10pct_on_black, full_field_rgbd, small_change_sequence (default all)");
+    o.option("--adaptive-choices", &adaptive_choices_,
+             "adaptive: what the plan may choose, a list of focal, samples, views (default all; to attribute a loss), or auto (fro solve's default)");
     o.option("--iterations", &iterations_, "adaptive: SART iterations (default 30); numerics: default 1000");
     o.option("--scene", &scene_, "offline scene: rgbd (full-field RGB-D, 0.4-1.0 D) | plane (0.7 D) | object (10 % on black)");
     o.option("--frames", &frames_, "realtime: frames of the moving scene (the first only seeds the warm start)");
@@ -236,10 +241,27 @@ class BenchCommand final : public cli::Command {
     scenes.push_back({"full_field_rgbd", {rgbd}});
     FRO_ASSIGN_OR_RETURN(auto seq, solver::baseline::small_change_sequence(g, 0.7, 0.02, 4));
     scenes.push_back({"small_change_sequence", seq});
+    FRO_ASSIGN_OR_RETURN(const std::vector<std::string> wanted, cli::parse_names(adaptive_scenes_, "--adaptive-scenes"));
+    for (const std::string& w : wanted)
+      if (std::none_of(scenes.begin(), scenes.end(), [&](const auto& s) { return s.first == w; }))
+        return InvalidArgument("--adaptive-scenes: unknown scene '" + w + "'");
+    FRO_ASSIGN_OR_RETURN(const std::vector<std::string> choices, cli::parse_names(adaptive_choices_, "--adaptive-choices"));
+    solver::AdaptiveOptions ao;
+    ao.select_focal_depths = ao.select_pupil_samples = ao.skip_empty_views = false;
+    for (const std::string& c : choices) {
+      if (c == "auto") {  // fro solve's default
+        ao.select_focal_depths = ao.select_pupil_samples = ao.skip_empty_views = true;
+        ao.min_covered_for_scene_choices = 0.5;
+      } else if (c == "focal") ao.select_focal_depths = true;
+      else if (c == "samples") ao.select_pupil_samples = true;
+      else if (c == "views") ao.skip_empty_views = true;
+      else return InvalidArgument("--adaptive-choices: expected auto, focal, samples or views, got '" + c + "'");
+    }
     nlohmann::json cases = nlohmann::json::array();
     for (const auto& [scene_name, frames] : scenes) {
+      if (!wanted.empty() && std::find(wanted.begin(), wanted.end(), scene_name) == wanted.end()) continue;
       FRO_ASSIGN_OR_RETURN(solver::baseline::AdaptiveStudy st,
-                           solver::baseline::run_adaptive_study(scene_name, frames, spec, o, {}, q_eval, 2e-3));
+                           solver::baseline::run_adaptive_study(scene_name, frames, spec, o, ao, q_eval, 2e-3));
       const double loss = st.full_quality.worst_gaze_fpsnr_db - st.adaptive_quality.worst_gaze_fpsnr_db;
       cases.push_back({{"name", "adaptive:" + scene_name},
                        {"frames", st.frames},
@@ -257,7 +279,7 @@ class BenchCommand final : public cli::Command {
                        {"plan", st.plan.to_json()}});
     }
     return nlohmann::json{{"class", "BENCH"}, {"case", "adaptive"}, {"size", adaptive_size_}, {"model", model_},
-                          {"iterations", iterations_}, {"cases", cases}};
+                          {"iterations", iterations_}, {"choices", choices}, {"cases", cases}};
   }
 
   // Float against double over --iterations SART iterations (default 1000 here), on the assembled
@@ -360,6 +382,7 @@ class BenchCommand final : public cli::Command {
     return os.str();
   }
 
+  std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views";
   std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
   bool no_baseline_ = false, no_quality_ = false, grey_ = false;

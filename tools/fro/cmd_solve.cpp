@@ -2,9 +2,12 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <sstream>
 
+#include "solver/adaptive.h"
 #include "solver/metrics.h"
+#include "solver/presets.h"
 #include "solver/solution_io.h"
 #include "solver/solve.h"
 #include "tools/fro/solver_cli.h"
@@ -39,11 +42,18 @@ class SolveCommand final : public cli::Command {
   void declare(cli::Options& o) override {
     o.option("--scene", &scene_, "Scene file (JSON: planes or rgbd)");
     rig_.declare(o, true);
+    o.option("--preset", &preset_,
+             "realtime | balanced | reference: a point on the measured speed/quality front (docs/PERFORMANCE.md); "
+             "the flags below override it");
+    o.option("--adaptive", &adaptive_,
+             "auto | on | off: derive the problem from the scene (focal depths, pupil samples, empty views; "
+             "docs/PERFORMANCE.md). auto (default): on, but a scene covering less than half the field keeps "
+             "every focal depth and view");
     o.option("--method", &method_, "fro | ro | lfs | blend");
-    o.option("--weights", &weights_, "uniform | step | acuity");
-    o.option("--model", &model_, "exact | fast");
-    o.option("--solver", &solver_, "sart | fista");
-    o.option("--iters", &iters_, "Iterations");
+    o.option("--weights", &weights_, "uniform | step | acuity (default step)");
+    o.option("--model", &model_, "exact | fast (default exact)");
+    o.option("--solver", &solver_, "sart | fista (default sart)");
+    o.option("--iters", &iters_, "Iterations (default 100)");
     o.option("--relaxation", &relaxation_, "SART's lambda in (0, 2); FISTA's step in (0, 1]");
     o.option("--start", &start_, "auto (linear blending) | zero | half | blend | warm (needs --warm)");
     o.option("--warm", &warm_, "Warm start from this layers folder (a previous solution)");
@@ -85,29 +95,56 @@ class SolveCommand final : public cli::Command {
     const auto t0 = std::chrono::steady_clock::now();
     if (scene_.empty()) return InvalidArgument("--scene: required");
     if (out_.empty()) return InvalidArgument("--out: required");
+    std::optional<solver::Preset> preset;
+    if (!preset_.empty()) {
+      FRO_ASSIGN_OR_RETURN(solver::Preset p, solver::parse_preset(preset_));
+      preset = p;
+    }
+    if (adaptive_ != "auto" && adaptive_ != "on" && adaptive_ != "off")
+      return InvalidArgument("--adaptive: expected auto, on or off, got '" + adaptive_ + "'");
     solver::SolveOptions opt;
+    solver::ProblemSpec base;
+    // The preset first (onto the rig file's problem), then every flag given explicitly.
+    FRO_ASSIGN_OR_RETURN(solver::ProblemSpec spec, rig_.build(base, [&](solver::ProblemSpec* s) {
+      if (preset) solver::apply_preset(*preset, s, &opt);
+    }));
     FRO_ASSIGN_OR_RETURN(opt.method, solver::parse_method(method_));
-    FRO_ASSIGN_OR_RETURN(opt.model, solver::parse_model_kind(model_));
-    FRO_ASSIGN_OR_RETURN(opt.solver, solver::parse_solver_kind(solver_));
+    if (!model_.empty() || !preset) {
+      FRO_ASSIGN_OR_RETURN(opt.model, solver::parse_model_kind(model_.empty() ? "exact" : model_));
+    }
+    if (!solver_.empty() || !preset) {
+      FRO_ASSIGN_OR_RETURN(opt.solver, solver::parse_solver_kind(solver_.empty() ? "sart" : solver_));
+    }
+    if (!weights_.empty() || !preset) {
+      FRO_ASSIGN_OR_RETURN(spec.weights, solver::parse_weight_kind(weights_.empty() ? "step" : weights_));
+    }
+    if (iters_ >= 0 || !preset) opt.iterations = iters_ >= 0 ? iters_ : 100;
     FRO_ASSIGN_OR_RETURN(opt.start, solver::parse_start_kind(start_));
-    opt.iterations = iters_;
-    opt.relaxation = relaxation_ > 0 ? relaxation_ : (opt.solver == solver::SolverKind::kFista ? 1.0 : 1.0);
+    opt.relaxation = relaxation_;
     opt.lfs_views_per_side = lfs_views_;
     opt.eyebox_m = eyebox_mm_ / 1000.0;
     opt.threads = threads_;
     if (metrics_samples_ < 0 || metrics_samples_ > 64) return InvalidArgument("--metrics-pupil-samples: must be in [0, 64]");
-    solver::ProblemSpec base;
-    FRO_ASSIGN_OR_RETURN(base.weights, solver::parse_weight_kind(weights_));
-    FRO_ASSIGN_OR_RETURN(solver::ProblemSpec spec, rig_.build(base));
     FRO_ASSIGN_OR_RETURN(solver::Scene scene, solver::load_scene(scene_));
     if (!warm_.empty()) {
       FRO_ASSIGN_OR_RETURN(opt.warm_start, solver::read_layers(warm_, static_cast<int>(spec.stack.layers.size())));
       if (opt.start == solver::StartKind::kAuto) opt.start = solver::StartKind::kWarm;
     }
     FRO_RETURN_IF_ERROR(solver::validate(opt));
+    FRO_RETURN_IF_ERROR(solver::validate(spec));
     spec.focal_depths_d = solver::resolve_focal_depths(spec, &scene);
+    // What is solved: the full problem, or the one derived from the scene.
+    solver::ProblemSpec solved = spec;
+    std::optional<solver::AdaptivePlan> plan;
+    if (adaptive_ != "off") {
+      solver::AdaptiveOptions ao;
+      if (adaptive_ == "auto") ao.min_covered_for_scene_choices = 0.5;
+      FRO_ASSIGN_OR_RETURN(solver::AdaptivePlan p, solver::plan_adaptive(scene, spec, opt, ao));
+      solved = p.spec;
+      plan = std::move(p);
+    }
     const double cpu0 = solver_cli::cpu_seconds();
-    FRO_ASSIGN_OR_RETURN(solver::SolveResult res, solver::solve(scene, spec, opt));
+    FRO_ASSIGN_OR_RETURN(solver::SolveResult res, solver::solve(scene, solved, opt));
     const double solve_cpu_s = solver_cli::cpu_seconds() - cpu0;
     FRO_RETURN_IF_ERROR(solver::write_layers(out_, res.layers));
     nlohmann::json j = {{"class", "SOLVE"}, {"out", out_}, {"time_s", res.summary.time_s}, {"cpu_s", solve_cpu_s}};
@@ -116,7 +153,12 @@ class SolveCommand final : public cli::Command {
       paths.push_back((std::filesystem::path(out_) / ("layer_" + std::to_string(k) + ".png")).string());
     j["layers"] = paths;
     j["summary"] = solver::to_json(res.summary);
+    j["preset"] = preset ? solver::describe(*preset) : nlohmann::json(nullptr);
+    j["adaptive"] = plan ? plan->to_json() : nlohmann::json(nullptr);
+    // The full problem, so that --rig solution.json and --warm reproduce the same request.
     nlohmann::json sol = solver::solution_json(spec, opt, res.summary);
+    sol["preset"] = j["preset"];
+    sol["adaptive"] = j["adaptive"];
     if (metrics_samples_ > 0) {
       FRO_ASSIGN_OR_RETURN(solver::MetricsReport m, solver::evaluate_layers(res.layers, scene, spec, metrics_samples_));
       j["metrics"] = metrics_json(m);
@@ -131,9 +173,10 @@ class SolveCommand final : public cli::Command {
     return j;
   }
 
-  std::string scene_, method_ = "fro", weights_ = "step", model_ = "exact", solver_ = "sart", start_ = "auto", warm_, out_;
+  // Empty / -1: not given (the preset's value, or the default named in the help).
+  std::string scene_, method_ = "fro", weights_, model_, solver_, start_ = "auto", warm_, out_, preset_, adaptive_ = "auto";
   solver_cli::RigFlags rig_;
-  int iters_ = 100, lfs_views_ = 5, metrics_samples_ = 11, threads_ = 0;
+  int iters_ = -1, lfs_views_ = 5, metrics_samples_ = 11, threads_ = 0;
   double relaxation_ = 1.0, eyebox_mm_ = 10.0;
 };
 

@@ -5,6 +5,7 @@
 #include <sys/resource.h>
 
 #include <cmath>
+#include <functional>
 #include <string>
 
 #include "core/json_fields.h"
@@ -61,12 +62,15 @@ struct RigFlags {
     }
   }
 
-  // `base`: the defaults, or the problem a layers folder was solved for.
-  Result<solver::ProblemSpec> build(solver::ProblemSpec base) const {
+  // `base`: the defaults, or the problem a layers folder was solved for. `before_flags` (a preset)
+  // runs after the rig file and before the explicit flags, so flags override it.
+  Result<solver::ProblemSpec> build(solver::ProblemSpec base,
+                                    const std::function<void(solver::ProblemSpec*)>& before_flags = {}) const {
     solver::ProblemSpec s = std::move(base);
     if (!rig.empty()) {
       FRO_ASSIGN_OR_RETURN(s, apply_rig_file(rig, s));
     }
+    if (before_flags) before_flags(&s);
     optics::ImageSampling ls = s.stack.layers.front().sampling;
     if (!fov.empty()) {
       FRO_ASSIGN_OR_RETURN(auto f, cli::parse_pair(fov, "--fov-deg"));
