@@ -93,6 +93,27 @@ TEST(Adaptive, ViewsWhoseFoveaIsEmptyAreSkipped) {
   EXPECT_EQ(plan_u->gazes.size(), 7u);
 }
 
+TEST(Adaptive, ASceneUnderTheCoverageThresholdKeepsFocalDepthsAndSampling) {
+  auto s = baseline::object_on_black(small(), 0.7, 0.10);
+  ASSERT_TRUE(s.ok());
+  AdaptiveOptions o;
+  o.min_covered_for_scene_choices = 0.5;  // fro solve's auto
+  auto plan = plan_adaptive(*s, paper_spec(), SolveOptions{}, o);
+  ASSERT_TRUE(plan.ok()) << plan.status().to_string();
+  EXPECT_EQ(plan->focal_depths_d.size(), plan->candidate_focal_d.size());
+  EXPECT_EQ(plan->pupil_samples, paper_spec().pupil_samples);
+  EXPECT_EQ(plan->gazes.size(), 5u);  // the empty views are still skipped
+  ASSERT_EQ(plan->notes.size(), 1u);
+  EXPECT_NE(plan->notes[0].find("covers"), std::string::npos) << plan->notes[0];
+  // A full-field scene is above the threshold: the choices apply.
+  auto full = plan_adaptive(baseline::single_plane(small(), 0.7), paper_spec(), SolveOptions{}, o);
+  ASSERT_TRUE(full.ok());
+  EXPECT_EQ(full->focal_depths_d.size(), 1u);
+  EXPECT_TRUE(full->notes.empty());
+  o.min_covered_for_scene_choices = 1.5;
+  EXPECT_EQ(validate(o).code(), ErrorCode::kInvalidArgument);
+}
+
 TEST(Adaptive, GreySceneIsOneChannel) {
   SceneGeometry g = small();
   g.grey = true;
