@@ -52,8 +52,10 @@ struct BilinearTap {
 inline BilinearTap bilinear_tap(double col, double row, int width, int height) {
   BilinearTap t;
   if (!(col >= -0.5 && col <= width - 0.5 && row >= -0.5 && row <= height - 0.5)) return t;
-  const double c = std::fmin(std::fmax(col, 0.0), width - 1.0);
-  const double r = std::fmin(std::fmax(row, 0.0), height - 1.0);
+  // Plain comparisons, not std::fmin/fmax: those are libm calls here (NaN semantics), about 4 % of
+  // a fast-model solve's samples in perf; NaN cannot reach this line (the range test refuses it).
+  const double c = col < 0.0 ? 0.0 : (col > width - 1.0 ? width - 1.0 : col);
+  const double r = row < 0.0 ? 0.0 : (row > height - 1.0 ? height - 1.0 : row);
   int c0 = static_cast<int>(c), r0 = static_cast<int>(r);
   if (c0 > width - 2) c0 = width > 1 ? width - 2 : 0;
   if (r0 > height - 2) r0 = height > 1 ? height - 2 : 0;
