@@ -146,6 +146,10 @@ calib::RigIo Rig::rig_io() {
   io.camera_sampling = config_.camera_sampling();
   io.nominal_axis_distance_mm = config_.camera.axis_mm;
   io.output = output_options();
+  // The whole sensor, stated: a camera keeps its region between sessions (an unset region means
+  // "leave it"), so without this a calibration or sweep after the axis calibration would see only
+  // that calibration's central window, and the colour calibration would miss most of its dots.
+  io.camera_settings.region = cv::Rect(0, 0, config_.camera.width_px, config_.camera.height_px);
   if (config_.camera.exposure_us > 0) io.camera_settings.exposure_us = config_.camera.exposure_us;
   if (config_.camera.gain_db > 0) io.camera_settings.gain_db = config_.camera.gain_db;
   if (!config_.camera.pixel_format.empty()) {

@@ -6,7 +6,7 @@
 # with -R or by its executable).
 file(GLOB _daemon_test_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(test_daemon ${_daemon_test_srcs})
-target_link_libraries(test_daemon PRIVATE fro::daemon GTest::gtest GTest::gtest_main GTest::gmock)
+target_link_libraries(test_daemon PRIVATE fro::daemon fro::rig GTest::gtest GTest::gtest_main GTest::gmock)
 target_compile_definitions(test_daemon PRIVATE FRO_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FRO_BINARY_DIR="${PROJECT_BINARY_DIR}")
 set_target_properties(test_daemon PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
 # The process tests start bin/frod and run bin/froctl.

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include "calib/color_calibration.h"
 #include "core/json_fields.h"
 #include "rig/config.h"
 #include "rig/rig.h"
@@ -149,6 +150,51 @@ TEST(Rig, UnknownSchemeIsNamed) {
   Result<std::unique_ptr<Rig>> rig = Rig::open(c);
   ASSERT_FALSE(rig.ok());
   EXPECT_NE(rig.status().message().find("gopher"), std::string::npos) << rig.status().message();
+}
+
+// A camera keeps its region between sessions, and the axis calibration leaves a central window set.
+// The RigIo the rig binds must state the whole sensor, or every later calibration and photograph
+// sees only that window: the colour calibration then found 54 of its 546 dots (the bug this pins).
+TEST(Rig, CalibrationsAfterACroppedCaptureSeeTheWholeSensor) {
+  RigConfig c = default_config();
+  c.sim = "seed=1";
+  c.sim_stage_speedup = 100;  // homing and the move to 0 deg in a fraction of a second
+  Result<std::unique_ptr<Rig>> rig = Rig::open(c);
+  ASSERT_TRUE(rig.ok()) << rig.status().to_string();
+  capture::CameraSettings window;
+  window.region = cv::Rect(480, 200, 320, 320);  // what calib's axis calibration leaves behind
+  ASSERT_TRUE((*rig)->camera().configure(window).ok());
+
+  calib::RigIo io = (*rig)->rig_io();
+  {
+    Result<calib::RigSession> session = calib::RigSession::open(io);
+    ASSERT_TRUE(session.ok()) << session.status().to_string();
+    Result<cv::Mat> frame = session->capture_mean(1);
+    ASSERT_TRUE(frame.ok()) << frame.status().to_string();
+    EXPECT_EQ(frame->size(), cv::Size(c.camera.width_px, c.camera.height_px));
+  }
+
+  calib::ColorCalibrationOptions options;
+  Result<calib::ColorCalibrationReport> rep = calib::calibrate_color(io, options);
+  ASSERT_TRUE(rep.ok()) << rep.status().to_string();
+  const int grid_dots = options.dots.area() * 3 * static_cast<int>(c.layers.size());
+  EXPECT_EQ(rep->calibration.dots_detected, grid_dots);
+  EXPECT_EQ(rep->dots_missing, 0);
+  // The quality `fro calibrate color --rig sim` reaches on this seed (0.0023 px after the fit,
+  // 0.003 px of measured fringe), with margin; the cropped captures gave no fringe figure at all.
+  EXPECT_LT(rep->fit.residual_rms_after_px, 0.01);
+  EXPECT_GT(rep->fringe_rms_measured_px, 0.0);
+  EXPECT_LT(rep->fringe_rms_measured_px, 0.01);
+  // Against the simulator's hidden truth: the correction undoes each channel's magnification.
+  const sim::SimTruth& truth = (*rig)->sim()->truth();
+  for (size_t j = 0; j < c.layers.size(); ++j) {
+    for (size_t ch = 0; ch < 3; ++ch) {
+      const auto& t = truth.layers[j].channel[ch];
+      const auto& a = rep->calibration.layers[j].channels[ch];
+      EXPECT_NEAR(a.scale[0], 1.0 / t.magnification_x, 1e-4) << "layer " << j << " channel " << ch;
+      EXPECT_NEAR(a.scale[1], 1.0 / t.magnification_y, 1e-4) << "layer " << j << " channel " << ch;
+    }
+  }
 }
 
 }  // namespace
