@@ -45,6 +45,7 @@ nlohmann::json to_json(const SolveSummary& s) {
       {"method", s.method},
       {"model", s.model},
       {"solver", s.solver},
+      {"targets", s.targets},
       {"start", s.start},
       {"termination", to_string(s.termination)},
       {"iterations", s.iterations},
@@ -55,6 +56,7 @@ nlohmann::json to_json(const SolveSummary& s) {
       {"views", s.views},
       {"focal_depths_d", s.focal_depths_d},
       {"setup_s", s.setup_s},
+      {"targets_s", s.targets_s},
       {"solve_s", s.solve_s},
       {"time_s", s.time_s},
       {"peak_memory_estimate_mb", static_cast<double>(s.peak_memory_estimate_bytes) / (1 << 20)},
@@ -64,6 +66,7 @@ nlohmann::json to_json(const SolveSummary& s) {
 nlohmann::json solution_json(const ProblemSpec& spec, const SolveOptions& o, const SolveSummary& summary) {
   nlohmann::json settings = {
       {"method", to_string(o.method)},   {"model", to_string(o.model)},         {"solver", to_string(o.solver)},
+      {"targets", to_string(o.targets)},
       {"iterations", o.iterations},      {"relaxation", o.relaxation},         {"tolerance", o.tolerance},
       {"start", to_string(o.start)},     {"lfs_views_per_side", o.lfs_views_per_side}, {"eyebox_m", o.eyebox_m},
   };

@@ -42,6 +42,12 @@ Result<SolverKind> parse_solver_kind(const std::string& t) {
   if (t == "fista") return SolverKind::kFista;
   return InvalidArgument("solver: expected sart|fista, got '" + t + "'");
 }
+std::string to_string(TargetKind t) { return t == TargetKind::kFast ? "fast" : "exact"; }
+Result<TargetKind> parse_target_kind(const std::string& t) {
+  if (t == "exact") return TargetKind::kExact;
+  if (t == "fast") return TargetKind::kFast;
+  return InvalidArgument("targets: expected exact|fast, got '" + t + "'");
+}
 std::string to_string(StartKind s) {
   switch (s) {
     case StartKind::kAuto: return "auto";
@@ -375,6 +381,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   sum.method = to_string(o.method);
   sum.model = o.method == Method::kBlend ? "none" : to_string(o.model);
   sum.solver = o.method == Method::kBlend ? "closed_form" : to_string(o.solver);
+  sum.targets = o.method == Method::kBlend ? "none" : to_string(o.targets);
   sum.channels = channels;
   sum.focal_depths_d = im.focal;
   sum.memory = im.memory;
@@ -417,7 +424,11 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   sum.views = P.num_views();
   // Targets for every view's kept rows.
   std::vector<float> targets(static_cast<size_t>(rows) * channels);
-  {
+  const double t_targets = now_s();
+  if (o.targets == TargetKind::kFast) {
+    FRO_RETURN_IF_ERROR(detail::render_scene_targets_fast(scene, detail::rig_fov(spec.stack), P.setup().views, spec.retina,
+                                                          P.kept_rows(0), channels, targets));
+  } else {
     const auto fov = detail::rig_fov(spec.stack);
     std::vector<float> planar(static_cast<size_t>(R) * channels);
     for (int v = 0; v < P.num_views(); ++v) {
@@ -426,6 +437,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
         std::copy(planar.begin() + c * R, planar.begin() + (c + 1) * R, targets.begin() + c * rows + v * R);
     }
   }
+  sum.targets_s = now_s() - t_targets;
   sum.setup_s = im.setup_s + (now_s() - t0);
   const double t_iter = now_s();
 

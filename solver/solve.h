@@ -29,6 +29,14 @@ enum class SolverKind { kSart, kFista };
 std::string to_string(SolverKind s);
 Result<SolverKind> parse_solver_kind(const std::string& text);
 
+// How the target retinal images are rendered. exact: traced pupil samples (optics.md "Targets");
+// fast: each scene plane blurred per focus and warped per gaze (the fast model's structure), planes
+// composited with their blurred alpha (detail::render_scene_targets_fast); approximate at
+// occlusion edges, much cheaper for many-plane scenes (docs/PERFORMANCE.md).
+enum class TargetKind { kExact, kFast };
+std::string to_string(TargetKind t);
+Result<TargetKind> parse_target_kind(const std::string& text);
+
 // Where the iterations start. kAuto: linear blending for fro/ro/lfs (optics.md "measured caution":
 // pixels that no fovea sees keep their start, so the start must be a sensible image); kWarm: the
 // layers in SolveOptions::warm_start (a previous solution).
@@ -39,6 +47,7 @@ Result<StartKind> parse_start_kind(const std::string& text);
 struct SolveOptions {
   Method method = Method::kFro;
   ModelKind model = ModelKind::kExact;
+  TargetKind targets = TargetKind::kExact;
   SolverKind solver = SolverKind::kSart;
   int iterations = 100;
   double relaxation = 1.0;  // SART's lambda, in (0, 2)
@@ -68,7 +77,7 @@ struct MemoryEstimate {
 Result<MemoryEstimate> estimate_memory(const ProblemSpec& spec, const SolveOptions& options, int channels);
 
 struct SolveSummary {
-  std::string method, model, solver, start;
+  std::string method, model, solver, start, targets;
   Termination termination = Termination::kIterationLimit;
   int iterations = 0;   // iterations run (per channel)
   int channels = 1;
@@ -79,6 +88,7 @@ struct SolveSummary {
   int views = 0;
   std::vector<double> focal_depths_d;
   double setup_s = 0;   // model build and targets
+  double targets_s = 0; // of which the targets
   double solve_s = 0;   // iterations
   double time_s = 0;    // all of it
   MemoryEstimate memory;

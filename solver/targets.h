@@ -21,6 +21,17 @@ void render_scene_pixels(const Scene& scene, std::pair<double, double> default_f
                          const optics::ImageSampling& retina, const std::vector<std::int32_t>& pixels, int channels,
                          float* out);
 
+// The same targets for every view at once, with the fast model's structure instead of traced rays:
+// each scene plane, front to back, is blurred per focus and warped per gaze along the chief ray
+// (the fast forward model of a one-layer stack at the plane's depth), and the planes are
+// composited over each other with their blurred alpha. Occlusion edges are approximate (the alpha
+// is blurred before compositing, not per ray); planes without content are skipped. `targets`
+// receives targets[c * rows + v * R + r] with R = pixels.size() (or the retina's pixel count when
+// `pixels` is empty) and rows = R * views.size().
+Status render_scene_targets_fast(const Scene& scene, std::pair<double, double> default_fov, const std::vector<View>& views,
+                                 const optics::ImageSampling& retina, const std::vector<std::int32_t>& pixels, int channels,
+                                 std::vector<float>& targets);
+
 // One channel of each layer image, packed one layer after another (the model's x).
 Status check_layers(const std::vector<cv::Mat>& layers, const optics::LayerStack& stack, const char* what);
 void pack_channel(const std::vector<cv::Mat>& layers, int channel, const optics::LayerStack& stack, float* x);

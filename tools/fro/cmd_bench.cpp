@@ -55,6 +55,7 @@ class BenchCommand final : public cli::Command {
     o.option("--case", &case_, "offline | offline_exact | realtime | adaptive | all (all = the first three)");
     o.option("--adaptive-size", &adaptive_size_, "adaptive: quarter (layers 175x88, retina 300x150) | half (350x175, 600x300) | full");
     o.option("--model", &model_, "adaptive: exact | fast");
+    o.option("--targets", &targets_, "exact | fast: how our side renders the target retinal images (the baseline's are traced)");
     o.option("--adaptive-scenes", &adaptive_scenes_,
              "adaptive: scenes to run, a list of single_plane, object_10pct_on_black, full_field_rgbd, small_change_sequence (default all)");
     o.option("--adaptive-choices", &adaptive_choices_,
@@ -99,6 +100,7 @@ class BenchCommand final : public cli::Command {
     o.solver = solver::SolverKind::kSart;
     o.iterations = iterations;
     o.threads = threads_;
+    o.targets = targets_ == "fast" ? solver::TargetKind::kFast : solver::TargetKind::kExact;
     return o;
   }
 
@@ -152,6 +154,7 @@ class BenchCommand final : public cli::Command {
     if (case_ != "offline" && case_ != "offline_exact" && case_ != "realtime" && case_ != "adaptive" && case_ != "numerics" &&
         case_ != "all")
       return InvalidArgument("--case: expected offline|offline_exact|realtime|adaptive|numerics|all, got '" + case_ + "'");
+    if (targets_ != "exact" && targets_ != "fast") return InvalidArgument("--targets: expected exact|fast, got '" + targets_ + "'");
     if (case_ == "adaptive") return adaptive_cases();
     if (case_ == "numerics") return numerics_case();
     if (frames_ < 2) return InvalidArgument("--frames: needs at least 2 (the first seeds the warm start), got " + std::to_string(frames_));
@@ -211,7 +214,7 @@ class BenchCommand final : public cli::Command {
       }
       cases.push_back(j);
     }
-    return nlohmann::json{{"class", "BENCH"}, {"scene", scene_},           {"grey", grey_},
+    return nlohmann::json{{"class", "BENCH"}, {"scene", scene_},           {"grey", grey_}, {"targets", targets_},
                           {"threads", threads_}, {"eval_retina", eval_retina_}, {"cases", cases}};
   }
 
@@ -382,7 +385,7 @@ class BenchCommand final : public cli::Command {
     return os.str();
   }
 
-  std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views";
+  std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views", targets_ = "exact";
   std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
   bool no_baseline_ = false, no_quality_ = false, grey_ = false;

@@ -53,6 +53,8 @@ class SolveCommand final : public cli::Command {
     o.option("--weights", &weights_, "uniform | step | acuity (default step)");
     o.option("--model", &model_, "exact | fast (default exact)");
     o.option("--solver", &solver_, "sart | fista (default sart)");
+    o.option("--targets", &targets_,
+             "exact | fast: target retinal images traced (default) or from the fast model's blur + warp per scene plane");
     o.option("--iters", &iters_, "Iterations (default 100)");
     o.option("--relaxation", &relaxation_, "SART's lambda in (0, 2); FISTA's step in (0, 1]");
     o.option("--start", &start_, "auto (linear blending) | zero | half | blend | warm (needs --warm)");
@@ -120,6 +122,7 @@ class SolveCommand final : public cli::Command {
     }
     if (iters_ >= 0 || !preset) opt.iterations = iters_ >= 0 ? iters_ : 100;
     FRO_ASSIGN_OR_RETURN(opt.start, solver::parse_start_kind(start_));
+    FRO_ASSIGN_OR_RETURN(opt.targets, solver::parse_target_kind(targets_));
     opt.relaxation = relaxation_;
     opt.lfs_views_per_side = lfs_views_;
     opt.eyebox_m = eyebox_mm_ / 1000.0;
@@ -174,7 +177,8 @@ class SolveCommand final : public cli::Command {
   }
 
   // Empty / -1: not given (the preset's value, or the default named in the help).
-  std::string scene_, method_ = "fro", weights_, model_, solver_, start_ = "auto", warm_, out_, preset_, adaptive_ = "auto";
+  std::string scene_, method_ = "fro", weights_, model_, solver_, start_ = "auto", warm_, out_, preset_, adaptive_ = "auto",
+              targets_ = "exact";
   solver_cli::RigFlags rig_;
   int iters_ = -1, lfs_views_ = 5, metrics_samples_ = 11, threads_ = 0;
   double relaxation_ = 1.0, eyebox_mm_ = 10.0;

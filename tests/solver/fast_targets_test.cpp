@@ -1,0 +1,117 @@
+// Fast targets (blur + warp per scene plane, composited with blurred alpha) against the traced
+// targets they stand in for.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "solver/problem.h"
+#include "solver/ray_geometry.h"
+#include "solver/solve.h"
+#include "solver/targets.h"
+#include "test_util.h"
+
+namespace fro::solver {
+namespace {
+
+using testing::plane_scene;
+using testing::small_spec;
+using testing::texture;
+
+std::vector<View> views_of(const ProblemSpec& spec) {
+  std::vector<View> views;
+  for (double f : spec.focal_depths_d)
+    for (const auto& g : spec.gazes) views.push_back(eye_view(spec.eye, g, f, spec.pupil_samples));
+  return views;
+}
+
+// Traced targets in the fast renderer's layout: [c * rows + v * R + r].
+std::vector<float> traced(const Scene& scene, const ProblemSpec& spec, const std::vector<View>& views, int channels) {
+  const auto pixels = detail::all_pixels(spec.retina);
+  const size_t R = pixels.size(), rows = R * views.size();
+  std::vector<float> out(rows * channels), planar(R * channels);
+  for (size_t v = 0; v < views.size(); ++v) {
+    detail::render_scene_pixels(scene, detail::rig_fov(spec.stack), views[v], spec.retina, pixels, channels, planar.data());
+    for (int c = 0; c < channels; ++c)
+      std::copy(planar.begin() + c * R, planar.begin() + (c + 1) * R, out.begin() + c * rows + v * R);
+  }
+  return out;
+}
+
+double rms_difference(const std::vector<float>& a, const std::vector<float>& b) {
+  double s = 0;
+  for (size_t i = 0; i < a.size(); ++i) s += (a[i] - b[i]) * (a[i] - b[i]);
+  return std::sqrt(s / static_cast<double>(a.size()));
+}
+
+TEST(FastTargets, AnOpaquePlaneMatchesTheTracedTargets) {
+  ProblemSpec spec = small_spec();
+  spec.pupil_samples = 7;
+  const auto views = views_of(spec);
+  const Scene scene = plane_scene(1.0);
+  std::vector<float> fast;
+  ASSERT_TRUE(detail::render_scene_targets_fast(scene, detail::rig_fov(spec.stack), views, spec.retina, {}, 1, fast).ok());
+  const std::vector<float> exact = traced(scene, spec, views, 1);
+  ASSERT_EQ(fast.size(), exact.size());
+  // The fast model's own error against the exact one (docs/SOLVER.md), on a high-contrast texture.
+  const double rms = rms_difference(fast, exact);
+  EXPECT_LT(rms, 0.03) << rms;
+  EXPECT_GT(rms, 0.0);  // an approximation, not the same renderer
+}
+
+TEST(FastTargets, AFrontPlaneOccludesTheOneBehindIt) {
+  ProblemSpec spec = small_spec();
+  spec.gazes = {{0, 0}};
+  spec.focal_depths_d = {1.0};
+  const auto views = views_of(spec);
+  // Front (1.2 D): opaque on the left half, bright; back (0.8 D): dark everywhere.
+  Scene scene;
+  ScenePlane front, back;
+  front.color = cv::Mat(32, 64, CV_32FC1, cv::Scalar(0.9));
+  front.alpha = cv::Mat(32, 64, CV_32FC1, cv::Scalar(0));
+  front.alpha(cv::Rect(0, 0, 32, 32)).setTo(1);
+  front.depth_d = 1.2;
+  back.color = cv::Mat(32, 64, CV_32FC1, cv::Scalar(0.2));
+  back.depth_d = 0.8;
+  scene.planes = {back, front};  // file order does not matter: front to back by depth
+  std::vector<float> fast;
+  ASSERT_TRUE(detail::render_scene_targets_fast(scene, detail::rig_fov(spec.stack), views, spec.retina, {}, 1, fast).ok());
+  const std::vector<float> exact = traced(scene, spec, views, 1);
+  // Far from the edge both agree with the plane that is seen; near it the fast one is approximate.
+  for (int r : {8, 16, 24}) {
+    EXPECT_NEAR(fast[r * 64 + 8], 0.9f, 0.02f);
+    EXPECT_NEAR(fast[r * 64 + 56], 0.2f, 0.02f);
+    EXPECT_NEAR(fast[r * 64 + 8], exact[r * 64 + 8], 0.02f);
+    EXPECT_NEAR(fast[r * 64 + 56], exact[r * 64 + 56], 0.02f);
+  }
+}
+
+TEST(FastTargets, AnEmptySliceAddsNothing) {
+  ProblemSpec spec = small_spec();
+  const auto views = views_of(spec);
+  Scene one = plane_scene(1.0);
+  Scene two = one;
+  ScenePlane empty;
+  empty.color = texture(64, 32, 5);
+  empty.alpha = cv::Mat(32, 64, CV_32FC1, cv::Scalar(0));
+  empty.depth_d = 1.4;
+  two.planes.push_back(empty);
+  std::vector<float> a, b;
+  ASSERT_TRUE(detail::render_scene_targets_fast(one, detail::rig_fov(spec.stack), views, spec.retina, {}, 1, a).ok());
+  ASSERT_TRUE(detail::render_scene_targets_fast(two, detail::rig_fov(spec.stack), views, spec.retina, {}, 1, b).ok());
+  EXPECT_EQ(a, b);
+}
+
+TEST(FastTargets, ASolveWithFastTargetsSaysSoAndFitsThem) {
+  SolveOptions o;
+  o.iterations = 10;
+  o.model = ModelKind::kFast;
+  o.targets = TargetKind::kFast;
+  auto r = solve(plane_scene(1.0), small_spec(), o);
+  ASSERT_TRUE(r.ok()) << r.status().to_string();
+  EXPECT_EQ(r->summary.targets, "fast");
+  EXPECT_LT(r->summary.residual_history.back(), r->summary.residual_history.front());
+  EXPECT_EQ(parse_target_kind("traced").status().code(), ErrorCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace fro::solver
