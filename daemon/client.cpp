@@ -7,6 +7,7 @@
 #include <sys/un.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 
@@ -99,6 +100,9 @@ Status Client::send_raw(std::string_view bytes) {
 
 Result<nlohmann::json> Client::read(std::chrono::milliseconds timeout) {
   const auto deadline = Clock::now() + timeout;
+  // The socket is looked at at least once, whatever the timeout: a short one (the interactive
+  // calibration polls with 1 ms) used to run out before the first poll and never read anything.
+  bool polled = false;
   for (;;) {
     if (const size_t nl = buffer_.find('\n'); nl != std::string::npos) {
       const std::string line = buffer_.substr(0, nl);
@@ -108,10 +112,11 @@ Result<nlohmann::json> Client::read(std::chrono::milliseconds timeout) {
         return ProtocolError("the daemon sent a message without a class: " + line.substr(0, 200));
       return message;
     }
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
-    if (left <= 0) return Timeout("no message from the daemon within " + std::to_string(timeout.count()) + " ms");
+    const auto left = std::chrono::ceil<std::chrono::milliseconds>(deadline - Clock::now()).count();
+    if (left <= 0 && polled) return Timeout("no message from the daemon within " + std::to_string(timeout.count()) + " ms");
+    polled = true;
     pollfd p{fd_, POLLIN, 0};
-    const int r = ::poll(&p, 1, static_cast<int>(left));
+    const int r = ::poll(&p, 1, static_cast<int>(std::max<int64_t>(left, 0)));
     if (r < 0 && errno == EINTR) continue;
     if (r <= 0) continue;
     char buf[16384];

@@ -62,6 +62,14 @@ Controller::Controller(std::unique_ptr<Workbench> bench, Publish publish, Contro
           if (s == State::kCalibrating || s == State::kSolving) state_.end(s);
         }
         publish_("job", std::move(done), client);
+      },
+      [this](uint64_t id, const std::string& kind, const std::string& message) {
+        std::optional<ClientId> client;
+        {
+          std::lock_guard lock(mutex_);
+          if (auto it = job_clients_.find(id); it != job_clients_.end()) client = it->second;
+        }
+        publish_("progress", {{"class", "PROMPT"}, {"job", id}, {"kind", kind}, {"message", message}}, client);
       });
   monitor_ = std::thread([this] { monitor(); });
 }

@@ -4,8 +4,8 @@
 
 namespace fro::daemon {
 
-JobRunner::JobRunner(ProgressFn on_progress, DoneFn on_done)
-    : on_progress_(std::move(on_progress)), on_done_(std::move(on_done)) {}
+JobRunner::JobRunner(ProgressFn on_progress, DoneFn on_done, PromptFn on_prompt)
+    : on_progress_(std::move(on_progress)), on_done_(std::move(on_done)), on_prompt_(std::move(on_prompt)) {}
 
 JobRunner::~JobRunner() { cancel_and_join(); }
 
@@ -24,9 +24,14 @@ Result<uint64_t> JobRunner::start(const std::string& kind, Work work) {
   running_.store(true);
   thread_ = std::thread([this, id, kind, work = std::move(work)] {
     const auto t0 = std::chrono::steady_clock::now();
-    JobContext ctx(id, cancel_, [this, id, kind](double f, const std::string& m) {
-      if (on_progress_) on_progress_(id, kind, f, m);
-    });
+    JobContext ctx(
+        id, cancel_,
+        [this, id, kind](double f, const std::string& m) {
+          if (on_progress_) on_progress_(id, kind, f, m);
+        },
+        [this, id, kind](const std::string& m) {
+          if (on_prompt_) on_prompt_(id, kind, m);
+        });
     Result<nlohmann::json> result = InternalError(kind + ": the job threw");
     try {
       result = work(ctx);

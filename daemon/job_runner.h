@@ -18,8 +18,9 @@ namespace fro::daemon {
 class JobContext {
  public:
   using ProgressFn = std::function<void(double fraction, const std::string& message)>;
-  JobContext(uint64_t id, const std::atomic<bool>& cancel, ProgressFn progress)
-      : id_(id), cancel_(cancel), progress_(std::move(progress)) {}
+  using PromptFn = std::function<void(const std::string& message)>;
+  JobContext(uint64_t id, const std::atomic<bool>& cancel, ProgressFn progress, PromptFn prompt = nullptr)
+      : id_(id), cancel_(cancel), progress_(std::move(progress)), prompt_(std::move(prompt)) {}
 
   uint64_t id() const { return id_; }
   bool cancelled() const { return cancel_.load(std::memory_order_relaxed); }
@@ -29,12 +30,18 @@ class JobContext {
   void progress(double fraction, const std::string& message) const {
     if (progress_) progress_(fraction < 0 ? 0 : fraction > 1 ? 1 : fraction, message);
   }
+  // A line a person at the job's client must read and answer (the interactive calibration's status
+  // after each key): never rate-limited, unlike progress.
+  void prompt(const std::string& message) const {
+    if (prompt_) prompt_(message);
+  }
   const std::atomic<bool>& cancel_flag() const { return cancel_; }
 
  private:
   uint64_t id_;
   const std::atomic<bool>& cancel_;
   ProgressFn progress_;
+  PromptFn prompt_;
 };
 
 class JobRunner {
@@ -42,8 +49,9 @@ class JobRunner {
   using Work = std::function<Result<nlohmann::json>(JobContext& job)>;
   using ProgressFn = std::function<void(uint64_t id, const std::string& kind, double fraction, const std::string& message)>;
   using DoneFn = std::function<void(uint64_t id, const std::string& kind, const Result<nlohmann::json>& result, double seconds)>;
+  using PromptFn = std::function<void(uint64_t id, const std::string& kind, const std::string& message)>;
 
-  JobRunner(ProgressFn on_progress, DoneFn on_done);
+  JobRunner(ProgressFn on_progress, DoneFn on_done, PromptFn on_prompt = nullptr);
   ~JobRunner();  // cancels and joins
 
   // Starts `work` on the job thread. FailedPrecondition when a job is still running.
@@ -60,6 +68,7 @@ class JobRunner {
   void join_finished();
   ProgressFn on_progress_;
   DoneFn on_done_;
+  PromptFn on_prompt_;
   mutable std::mutex mutex_;
   std::thread thread_;
   std::atomic<bool> running_{false};

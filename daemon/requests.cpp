@@ -134,7 +134,7 @@ Result<AxisKeyRequest> parse_axis_key(const Request& r) {
   FRO_REQUEST_FIELDS(r);
   AxisKeyRequest q;
   q.key = f.string("key");
-  if (f.ok()) f.check_choice("key", q.key, {"left", "right", "up", "down", "enter", "esc"});
+  if (f.ok()) f.check_choice("key", q.key, {"left", "right", "up", "down", "toggle", "enter", "esc"});
   q.coarse = f.boolean_or("coarse", false);
   FRO_RETURN_IF_ERROR(f.finish());
   return q;

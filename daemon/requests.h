@@ -50,7 +50,7 @@ struct CalibrateAxisRequest {
 // A key from the interactive axis calibration's terminal (froctl): moves the front cross, accepts
 // the overlap for the current angle, or aborts.
 struct AxisKeyRequest {
-  std::string key;  // left | right | up | down | enter | esc
+  std::string key;  // left | right | up | down | toggle (fine/coarse step) | enter | esc
   bool coarse = false;
 };
 

@@ -63,6 +63,7 @@ Result<calib::Key> key_of(const AxisKeyRequest& k) {
   if (k.key == "right") return k.coarse ? calib::Key::kShiftRight : calib::Key::kRight;
   if (k.key == "up") return k.coarse ? calib::Key::kShiftUp : calib::Key::kUp;
   if (k.key == "down") return k.coarse ? calib::Key::kShiftDown : calib::Key::kDown;
+  if (k.key == "toggle") return calib::Key::kToggleStep;
   if (k.key == "enter") return calib::Key::kEnter;
   if (k.key == "esc") return calib::Key::kAbort;
   return InvalidArgument("axis_key.key: unknown key '" + k.key + "'");
@@ -437,7 +438,7 @@ Result<nlohmann::json> RigWorkbench::calibrate_axis(const CalibrateAxisRequest& 
         keys_cv_.wait_for(k, std::chrono::milliseconds(100));
       }
     };
-    auto status_sink = [&job](const std::string& line) { job.progress(0, line); };
+    auto status_sink = [&job](const std::string& line) { job.prompt(line); };
     interactive = std::make_unique<calib::InteractiveAligner>(key_source, status_sink);
   }
   Result<calib::AxisCalibrationReport> report =

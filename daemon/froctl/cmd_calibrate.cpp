@@ -1,6 +1,8 @@
 // froctl calibrate axis|color [--interactive]: the rig's calibrations, run by frod. The interactive
 // axis calibration reads the arrow keys here, in this terminal, and sends each to frod.
 #include <iostream>
+#include <optional>
+#include <vector>
 
 #include "calib/interactive.h"
 #include "daemon/froctl/froctl.h"
@@ -21,6 +23,7 @@ nlohmann::json key_request(calib::Key key) {
     case calib::Key::kShiftRight: return {{"cmd", "axis_key"}, {"key", "right"}, {"coarse", true}};
     case calib::Key::kShiftUp: return {{"cmd", "axis_key"}, {"key", "up"}, {"coarse", true}};
     case calib::Key::kShiftDown: return {{"cmd", "axis_key"}, {"key", "down"}, {"coarse", true}};
+    case calib::Key::kToggleStep: return {{"cmd", "axis_key"}, {"key", "toggle"}};
     case calib::Key::kEnter: return {{"cmd", "axis_key"}, {"key", "enter"}};
     case calib::Key::kAbort: return {{"cmd", "axis_key"}, {"key", "esc"}};
     default: return nullptr;
@@ -74,13 +77,32 @@ class CalibrateCommand final : public cli::Command {
   }
 
  private:
-  // Starts the job, then forwards keys from this terminal and shows frod's status lines.
+  // Starts the job, then forwards keys from this terminal and shows frod's prompts (the status line
+  // after each key) and progress lines.
   Result<nlohmann::json> run_interactive(const nlohmann::json& body) {
     FRO_ASSIGN_OR_RETURN(std::unique_ptr<calib::Terminal> terminal, calib::Terminal::open());
     FRO_ASSIGN_OR_RETURN(std::unique_ptr<daemon::Client> client, connect());
-    FRO_ASSIGN_OR_RETURN(nlohmann::json accepted, client->call(body, std::chrono::seconds(30)));
+    // Events may come before the ACCEPTED reply (the job starts at once): keep them for the loop.
+    std::vector<nlohmann::json> early;
+    FRO_ASSIGN_OR_RETURN(nlohmann::json accepted,
+                         client->call(body, std::chrono::seconds(30), [&early](const nlohmann::json& e) { early.push_back(e); }));
     const uint64_t job = accepted["job"].get<uint64_t>();
     terminal->status("arrows move the front cross (Shift: coarse), Enter accepts, Esc aborts");
+    // Returns the job's result once its DONE came, nothing for any other message.
+    auto handle = [&](const nlohmann::json& m) -> std::optional<Result<nlohmann::json>> {
+      const std::string cls = m.value("class", "");
+      const bool ours = m.value("job", uint64_t{0}) == job;
+      if ((cls == "PROMPT" || cls == "PROGRESS") && ours) terminal->status(m.value("message", ""));
+      if (cls == "ERROR") terminal->status("frod: " + m.value("message", ""));
+      if (cls == "DONE" && ours) {
+        terminal->status("");
+        if (m["ok"].get<bool>()) return Result<nlohmann::json>(m["result"]);
+        return Result<nlohmann::json>(daemon::status_from_error_reply(m["error"]));
+      }
+      return std::nullopt;
+    };
+    for (const nlohmann::json& m : early)
+      if (auto done = handle(m)) return *done;
     for (;;) {
       Result<calib::Key> key = terminal->read_key(std::chrono::milliseconds(50));
       if (key.ok()) {
@@ -93,14 +115,7 @@ class CalibrateCommand final : public cli::Command {
           if (m.status().code() == ErrorCode::kTimeout) break;
           return m.status();
         }
-        const std::string cls = (*m).value("class", "");
-        if (cls == "PROGRESS") terminal->status((*m).value("message", ""));
-        if (cls == "ERROR") terminal->status("frod: " + (*m).value("message", ""));
-        if (cls == "DONE" && (*m).value("job", uint64_t{0}) == job) {
-          terminal->status("");
-          if ((*m)["ok"].get<bool>()) return (*m)["result"];
-          return daemon::status_from_error_reply((*m)["error"]);
-        }
+        if (auto done = handle(*m)) return *done;
       }
     }
   }

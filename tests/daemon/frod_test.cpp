@@ -4,13 +4,22 @@
 //   - a client vanishes mid-stream;
 //   - SIGTERM during a calibration: a clean stop, the previous calibration file intact;
 //   - the camera or the USB device vanishes: the fault state, and recovery when it returns.
+// And froctl's interactive axis calibration, driven through a pseudo-terminal as a person would.
+#include <fcntl.h>
+#include <poll.h>
 #include <signal.h>
+#include <stdlib.h>
+#include <sys/ioctl.h>
+#include <termios.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <filesystem>
+#include <cstdio>
 #include <fstream>
+#include <optional>
+#include <regex>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -285,6 +294,186 @@ TEST_F(Frod, FroctlSpeaksForEveryRequestAndFailsCleanlyWithoutADaemon) {
   j = nlohmann::json::parse(*read_file(out));
   EXPECT_EQ(j["class"], "STAGE");
   EXPECT_NEAR(j["end_deg"].get<double>(), 5.0, 0.05);
+}
+
+// A program on the slave side of a pseudo-terminal: what it writes (stdout and stderr both) is read
+// here, and bytes written here are its keyboard.
+class PtyProcess {
+ public:
+  // Starts argv[0] with stdin, stdout and stderr on a new terminal. Empty on failure.
+  static std::optional<PtyProcess> start(const std::vector<std::string>& argv) {
+    const int master = ::posix_openpt(O_RDWR | O_NOCTTY | O_CLOEXEC);
+    if (master < 0 || ::grantpt(master) != 0 || ::unlockpt(master) != 0) return std::nullopt;
+    const std::string slave = ::ptsname(master);
+    const pid_t pid = ::fork();
+    if (pid < 0) return std::nullopt;
+    if (pid == 0) {
+      ::setsid();
+      const int fd = ::open(slave.c_str(), O_RDWR);  // the session's controlling terminal
+      if (fd < 0) ::_exit(126);
+      ::dup2(fd, 0);
+      ::dup2(fd, 1);
+      ::dup2(fd, 2);
+      std::vector<char*> args;
+      for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+      args.push_back(nullptr);
+      ::execv(args[0], args.data());
+      ::_exit(127);
+    }
+    PtyProcess p;
+    p.master_ = master;
+    p.pid_ = pid;
+    return p;
+  }
+  PtyProcess(PtyProcess&& o) noexcept : master_(std::exchange(o.master_, -1)), pid_(std::exchange(o.pid_, -1)), output_(std::move(o.output_)) {}
+  ~PtyProcess() {
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+    if (master_ >= 0) ::close(master_);
+  }
+
+  void type(const std::string& keys) { ASSERT_EQ(::write(master_, keys.data(), keys.size()), static_cast<ssize_t>(keys.size())); }
+  // Reads until `pattern` matches the output after `from`; returns the match (empty on timeout).
+  std::smatch wait_for(const std::regex& pattern, size_t& from, std::chrono::milliseconds timeout) {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    std::smatch m;
+    for (;;) {
+      searched_ = output_.substr(from);
+      if (std::regex_search(searched_, m, pattern)) {
+        from += static_cast<size_t>(m.position(0) + m.length(0));
+        return m;
+      }
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(end - std::chrono::steady_clock::now()).count();
+      if (left <= 0 || !pump(static_cast<int>(left))) return std::smatch{};
+    }
+  }
+  // Waits for the exit (reading what is left); the exit status, or -1 after the timeout.
+  int wait_exit(std::chrono::milliseconds timeout) {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < end) {
+      int status = 0;
+      pump(20);
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        while (pump(20)) {
+        }
+        return status;
+      }
+    }
+    return -1;
+  }
+  // The terminal's settings as the program left them (Linux reports the slave's through the master).
+  termios settings() const {
+    termios t{};
+    ::tcgetattr(master_, &t);
+    return t;
+  }
+  const std::string& output() const { return output_; }
+
+ private:
+  PtyProcess() = default;
+  // Reads what is there within `ms`; false when nothing came (or the slave side closed).
+  bool pump(int ms) {
+    pollfd p{master_, POLLIN, 0};
+    if (::poll(&p, 1, ms) <= 0) return false;
+    char buf[4096];
+    const ssize_t n = ::read(master_, buf, sizeof buf);
+    if (n <= 0) return false;
+    output_.append(buf, static_cast<size_t>(n));
+    return true;
+  }
+  int master_ = -1;
+  pid_t pid_ = -1;
+  std::string output_, searched_;
+};
+
+// `froctl calibrate axis --interactive` in a terminal against frod: each key is sent to frod, which
+// answers with the prompt after every key; Esc aborts and writes nothing; Enter accepts each angle
+// and the fit is that of the positions the keys chose. The terminal is back to normal after either.
+TEST_F(Frod, InteractiveAxisCalibrationRunsInATerminal) {
+  const std::string froctl = bin_dir() + "/froctl";
+  if (!fs::exists(froctl)) GTEST_SKIP() << "froctl is not built";
+  start();
+  const std::vector<std::string> argv = {froctl, "--socket", socket_, "calibrate", "axis", "--interactive", "--angles=-15,0,15", "--json"};
+  const std::regex prompt(R"(angle (\d)/3 \([^)]*\): front cross at \((-?[0-9.]+), (-?[0-9.]+)\), step (fine|coarse))");
+  const auto long_wait = 90s;  // the first prompt follows the layers' focus sweeps
+
+  {  // Esc at the first angle: aborted, nothing written, frod idle again.
+    std::optional<PtyProcess> p = PtyProcess::start(argv);
+    ASSERT_TRUE(p);
+    size_t at = 0;
+    ASSERT_FALSE(p->wait_for(prompt, at, long_wait).empty()) << p->output() << log();
+    p->type("\x1b");
+    const int rc = p->wait_exit(30s);
+    ASSERT_NE(rc, -1) << p->output();
+    EXPECT_EQ(WEXITSTATUS(rc), 1) << p->output();
+    EXPECT_NE(p->output().find("aborted"), std::string::npos) << p->output();
+    EXPECT_TRUE(p->settings().c_lflag & ICANON) << "the terminal was left in raw mode";
+    EXPECT_TRUE(p->settings().c_lflag & ECHO) << "the terminal was left without echo";
+    EXPECT_TRUE(wait_state("idle", 10s)) << log();
+    EXPECT_FALSE(fs::exists(calibration_));
+  }
+
+  std::optional<PtyProcess> p = PtyProcess::start(argv);
+  ASSERT_TRUE(p);
+  size_t at = 0;
+  std::vector<double> start_x, start_y;
+  for (int angle = 1; angle <= 3; ++angle) {
+    std::smatch m = p->wait_for(prompt, at, long_wait);
+    ASSERT_FALSE(m.empty()) << "no prompt for angle " << angle << ":\n" << p->output() << log();
+    ASSERT_EQ(std::stoi(m[1]), angle);
+    ASSERT_EQ(m[4], "fine");
+    const double x = std::stod(m[2]), y = std::stod(m[3]);
+    start_x.push_back(x);
+    start_y.push_back(y);
+    // Right (a fine step), Shift+Left (a coarse step), Tab (coarse steps), Right, Up, Down: each
+    // key's prompt must come back before the next key, showing where the cross now is.
+    struct Press {
+      const char* bytes;
+      double x, y;
+      const char* step;
+    };
+    const Press presses[] = {{"\x1b[C", x + 0.05, y, "fine"},   {"\x1b[1;2D", x - 0.95, y, "fine"}, {"\t", x - 0.95, y, "coarse"},
+                             {"\x1b[C", x + 0.05, y, "coarse"}, {"\x1b[A", x + 0.05, y - 1, "coarse"}, {"\x1b[B", x + 0.05, y, "coarse"}};
+    for (const Press& k : presses) {
+      p->type(k.bytes);
+      std::smatch after = p->wait_for(prompt, at, 30s);
+      ASSERT_FALSE(after.empty()) << "no prompt after a key at angle " << angle << ":\n" << p->output();
+      EXPECT_EQ(std::stoi(after[1]), angle);
+      EXPECT_NEAR(std::stod(after[2]), k.x, 0.006) << p->output();
+      EXPECT_NEAR(std::stod(after[3]), k.y, 0.006) << p->output();
+      EXPECT_EQ(after[4], k.step);
+    }
+    p->type("\r");
+  }
+  const int rc = p->wait_exit(60s);
+  ASSERT_NE(rc, -1) << p->output();
+  ASSERT_EQ(WEXITSTATUS(rc), 0) << p->output() << log();
+  EXPECT_TRUE(p->settings().c_lflag & ICANON) << "the terminal was left in raw mode";
+  // The one JSON object froctl prints (after the terminal's status lines).
+  const std::string& out = p->output();
+  const size_t json_at = out.find("{\"");
+  ASSERT_NE(json_at, std::string::npos) << out;
+  nlohmann::json result = nlohmann::json::parse(out.substr(json_at, out.find('\n', json_at) - json_at), nullptr, false);
+  ASSERT_TRUE(result.is_object()) << out;
+  EXPECT_EQ(result["class"], "CALIBRATE_AXIS");
+  EXPECT_EQ(result["method"], "cross_marks_interactive");
+  ASSERT_EQ(result["measurements"].size(), 3u) << result.dump();
+  for (size_t i = 0; i < 3; ++i) {
+    const nlohmann::json& m = result["measurements"][i];
+    EXPECT_EQ(m["loop_steps"], 5) << m.dump();  // Tab changes the step, not the cross
+    EXPECT_NEAR(m["front_cross_px"][0].get<double>(), start_x[i] + 0.05, 0.006) << m.dump();
+    EXPECT_NEAR(m["front_cross_px"][1].get<double>(), start_y[i], 0.006) << m.dump();
+  }
+  EXPECT_GT(result["traced"]["axis_mm"]["value"].get<double>(), 20.0);
+  EXPECT_LT(result["traced"]["axis_mm"]["value"].get<double>(), 50.0);
+  Result<CalibrationFile> file = read_calibration_file(calibration_);
+  ASSERT_TRUE(file.ok()) << file.status().to_string();
+  ASSERT_TRUE(file->axis.has_value());
+  EXPECT_EQ(file->axis->method, "cross_marks_interactive");
+  EXPECT_EQ(state(), "idle");
 }
 
 }  // namespace
