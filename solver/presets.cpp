@@ -24,11 +24,12 @@ Result<Preset> parse_preset(const std::string& t) {
 PresetKnobs preset_knobs(Preset p) {
   switch (p) {
     case Preset::kRealtime:
-      return {ModelKind::kFast, SolverKind::kFista, 5, 5, 700, 350, 3, 7, WeightKind::kStep};
+      // Fast targets: on the realtime case 2.3x the solves per second at no loss (docs/PERFORMANCE.md).
+      return {ModelKind::kFast, TargetKind::kFast, SolverKind::kFista, 5, 5, 700, 350, 3, 7, WeightKind::kStep};
     case Preset::kBalanced:
-      return {ModelKind::kFast, SolverKind::kSart, 30, 7, 1200, 600, 5, 7, WeightKind::kStep};
+      return {ModelKind::kFast, TargetKind::kExact, SolverKind::kSart, 30, 7, 1200, 600, 5, 7, WeightKind::kStep};
     case Preset::kReference:
-      return {ModelKind::kExact, SolverKind::kSart, 100, 11, 1200, 600, 5, 7, WeightKind::kStep};
+      return {ModelKind::kExact, TargetKind::kExact, SolverKind::kSart, 100, 11, 1200, 600, 5, 7, WeightKind::kStep};
   }
   return preset_knobs(Preset::kReference);
 }
@@ -36,6 +37,7 @@ PresetKnobs preset_knobs(Preset p) {
 void apply_preset(Preset p, ProblemSpec* spec, SolveOptions* options) {
   const PresetKnobs k = preset_knobs(p);
   options->model = k.model;
+  options->targets = k.targets;
   options->solver = k.solver;
   options->iterations = k.iterations;
   spec->pupil_samples = k.pupil_samples;
@@ -52,6 +54,7 @@ nlohmann::json describe(Preset p) {
   const PresetKnobs k = preset_knobs(p);
   return {{"preset", to_string(p)},
           {"model", to_string(k.model)},
+          {"targets", to_string(k.targets)},
           {"solver", to_string(k.solver)},
           {"iterations", k.iterations},
           {"pupil_samples", k.pupil_samples},

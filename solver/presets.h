@@ -25,6 +25,7 @@ Result<Preset> parse_preset(const std::string& text);  // "realtime" | "balanced
 // The knobs one preset sets.
 struct PresetKnobs {
   ModelKind model;
+  TargetKind targets;
   SolverKind solver;
   int iterations;
   int pupil_samples;

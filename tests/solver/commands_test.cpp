@@ -103,6 +103,7 @@ TEST_F(CommandsTest, APresetSetsTheKnobsAndExplicitFlagsOverrideIt) {
   EXPECT_EQ(j["preset"]["preset"], "realtime");
   EXPECT_EQ(j["summary"]["model"], "fast");     // from the preset
   EXPECT_EQ(j["summary"]["solver"], "fista");   // from the preset
+  EXPECT_EQ(j["summary"]["targets"], "fast");   // from the preset
   EXPECT_EQ(j["summary"]["iterations"], 2);     // --iters overrides the preset's 5
   // The default --adaptive auto reports its plan; --pupil-samples 3 caps what it may choose.
   ASSERT_TRUE(j["adaptive"].is_object());

@@ -122,7 +122,9 @@ class SolveCommand final : public cli::Command {
     }
     if (iters_ >= 0 || !preset) opt.iterations = iters_ >= 0 ? iters_ : 100;
     FRO_ASSIGN_OR_RETURN(opt.start, solver::parse_start_kind(start_));
-    FRO_ASSIGN_OR_RETURN(opt.targets, solver::parse_target_kind(targets_));
+    if (!targets_.empty() || !preset) {
+      FRO_ASSIGN_OR_RETURN(opt.targets, solver::parse_target_kind(targets_.empty() ? "exact" : targets_));
+    }
     opt.relaxation = relaxation_;
     opt.lfs_views_per_side = lfs_views_;
     opt.eyebox_m = eyebox_mm_ / 1000.0;
@@ -178,7 +180,7 @@ class SolveCommand final : public cli::Command {
 
   // Empty / -1: not given (the preset's value, or the default named in the help).
   std::string scene_, method_ = "fro", weights_, model_, solver_, start_ = "auto", warm_, out_, preset_, adaptive_ = "auto",
-              targets_ = "exact";
+              targets_;
   solver_cli::RigFlags rig_;
   int iters_ = -1, lfs_views_ = 5, metrics_samples_ = 11, threads_ = 0;
   double relaxation_ = 1.0, eyebox_mm_ = 10.0;
