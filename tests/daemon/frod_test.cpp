@@ -3,7 +3,8 @@
 //   - malformed, oversized and half-sent requests each get an error reply, and frod keeps serving;
 //   - a client vanishes mid-stream;
 //   - SIGTERM during a calibration: a clean stop, the previous calibration file intact;
-//   - the camera or the USB device vanishes: the fault state, and recovery when it returns.
+//   - the camera or the USB device vanishes: the fault state, and recovery when it returns (idle,
+//     and in the middle of a calibration).
 // And froctl's interactive axis calibration, driven through a pseudo-terminal as a person would.
 #include <fcntl.h>
 #include <poll.h>
@@ -272,6 +273,51 @@ TEST_F(Frod, CameraAndStageVanishingMeanFaultAndRecovery) {
   auto s = call({{"cmd", "status"}});
   EXPECT_EQ(s["faults"]["count"], 2);
   EXPECT_EQ(s["faults"]["recoveries"], 2);
+}
+
+// The camera goes away in the middle of a calibration: the job ends with the device's error, frod
+// enters the fault state (nothing is written), and comes back to idle when the camera returns.
+TEST_F(Frod, CameraVanishingMidCalibrationEndsTheJobInTheFaultState) {
+  start();
+  auto c = client();
+  ASSERT_TRUE(c);
+  auto accepted = c->call({{"cmd", "calibrate_color"}}, 10s);
+  ASSERT_TRUE(accepted.ok()) << accepted.status().to_string();
+  ASSERT_EQ((*accepted)["class"], "ACCEPTED");
+  bool under_way = false;
+  for (int i = 0; i < 100 && !under_way; ++i) {
+    auto m = c->read(20s);
+    ASSERT_TRUE(m.ok()) << m.status().to_string() << log();
+    under_way = (*m)["class"] == "PROGRESS";
+  }
+  ASSERT_TRUE(under_way);
+  ASSERT_EQ(call({{"cmd", "sim_fault"}, {"device", "camera"}, {"action", "unplug"}})["class"], "SIM_FAULT");
+  std::optional<nlohmann::json> done;
+  for (int i = 0; i < 200 && !done; ++i) {
+    auto m = c->read(30s);
+    ASSERT_TRUE(m.ok()) << m.status().to_string() << log();
+    if ((*m)["class"] == "DONE") done = *m;
+  }
+  ASSERT_TRUE(done) << log();
+  EXPECT_FALSE((*done)["ok"].get<bool>()) << done->dump();
+  EXPECT_EQ((*done)["error"]["code"], "disconnected") << done->dump();
+  ASSERT_TRUE(wait_state("fault", 10s)) << log();
+  EXPECT_NE(call({{"cmd", "status"}})["detail"].get<std::string>().find("camera"), std::string::npos);
+  EXPECT_FALSE(fs::exists(calibration_));
+  ASSERT_EQ(call({{"cmd", "sim_fault"}, {"device", "camera"}, {"action", "replug"}})["class"], "SIM_FAULT");
+  ASSERT_TRUE(wait_state("idle", 15s)) << log();
+  // And the camera works again: the calibration now runs to its end.
+  auto again = c->call({{"cmd", "calibrate_color"}}, 10s);
+  ASSERT_TRUE(again.ok()) << again.status().to_string();
+  std::optional<nlohmann::json> second;
+  for (int i = 0; i < 500 && !second; ++i) {
+    auto m = c->read(60s);
+    ASSERT_TRUE(m.ok()) << m.status().to_string() << log();
+    if ((*m)["class"] == "DONE") second = *m;
+  }
+  ASSERT_TRUE(second);
+  EXPECT_TRUE((*second)["ok"].get<bool>()) << second->dump();
+  EXPECT_TRUE(fs::exists(calibration_));
 }
 
 TEST_F(Frod, FroctlSpeaksForEveryRequestAndFailsCleanlyWithoutADaemon) {
