@@ -12,6 +12,10 @@ out=${1:?usage: scripts/session.sh OUT_DIR}
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
 bin=${FRO_BIN_DIR:-build/bin}
+# Pupil samples per side for the metrics and contrast curves of each solve. The solves themselves
+# use the rig's 11 x 11 (the project's default); measuring at 11 x 11 costs about 3 min per method
+# on dev-2c, so the session measures at 5 x 5 (docs/BENCHMARKS.md, daemon section, gives both).
+eval_pupil=${FRO_EVAL_PUPIL_SAMPLES:-5}
 frod=$bin/frod
 froctl=$bin/froctl
 t_start=$(date +%s.%N)
@@ -85,7 +89,7 @@ step calibrate_color calibrate color
 step sim_truth request '{"cmd":"sim_truth"}'
 step load_scene load-scene builtin:fig4
 for m in fro ro lfs blend; do
-  step "solve_$m" solve --method "$m" --out "$out/layers" --evaluate
+  step "solve_$m" solve --method "$m" --out "$out/layers" --evaluate --evaluate-pupil-samples "$eval_pupil"
 done
 step sweep sweep --angles=-5:5:5 --focus 0.4,0.7,1.0 --out "$out/captures"
 step show show solution --method fro

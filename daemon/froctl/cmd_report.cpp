@@ -201,6 +201,12 @@ class ReportCommand final : public cli::Command {
       if (auto s = R.step("solve_" + m, "solve " + m)) solves[m] = *s;
       else b << "<p class=skipped>" << m << " skipped: " << esc(R.steps_.back().why) << "</p>\n";
     if (!solves.empty()) {
+      // How the figures were measured: the solves use the rig's pupil sampling, the metrics and
+      // contrast curves their own (the session chooses it for time; docs/BENCHMARKS.md).
+      const nlohmann::json& first = solves.count("fro") ? solves["fro"] : solves.begin()->second;
+      b << "<p>Metrics and contrast curves rendered with " << first.value("metrics", nlohmann::json::object()).value("pupil_samples", 0)
+        << " x " << first.value("metrics", nlohmann::json::object()).value("pupil_samples", 0)
+        << " pupil samples, over the solve's " << first.value("views", 0) << " views (gazes x focal depths).</p>\n";
       b << "<table><tr><th>method</th><th>model</th><th>iterations</th><th>setup (s)</th><th>solve (s)</th><th>total (s)</th>"
            "<th>residual</th><th>worst-gaze F_PSNR (dB)</th><th>mean F_PSNR (dB)</th></tr>\n";
       for (const auto& [m, s] : solves)
