@@ -78,6 +78,23 @@ TEST_F(ServerFixture, SendsVersionOnConnectAndEchoesIds) {
   EXPECT_EQ((*r)["class"], "ECHO");
 }
 
+// A client polling with a very short timeout (froctl's interactive loop reads with 1 ms between
+// keys) still receives what has arrived: the socket is read at least once per call. Before, a 1 ms
+// timeout ran out before the first poll and such a loop never saw a message.
+TEST_F(ServerFixture, ShortReadTimeoutsStillReceiveWhatHasArrived) {
+  start();
+  auto c = connect();
+  ASSERT_TRUE(c);
+  ASSERT_TRUE(c->send({{"cmd", "x"}, {"id", 7}}).ok());
+  std::this_thread::sleep_for(200ms);  // the reply is waiting in the socket
+  Result<nlohmann::json> r = c->read(1ms);
+  ASSERT_TRUE(r.ok()) << r.status().to_string();
+  EXPECT_EQ((*r)["id"], 7);
+  Result<nlohmann::json> none = c->read(0ms);
+  ASSERT_FALSE(none.ok());
+  EXPECT_EQ(none.status().code(), ErrorCode::kTimeout);
+}
+
 TEST_F(ServerFixture, SocketHasMode0660) {
   start();
   struct stat st {};
