@@ -87,7 +87,7 @@ class CalibrateCommand final : public cli::Command {
     FRO_ASSIGN_OR_RETURN(nlohmann::json accepted,
                          client->call(body, std::chrono::seconds(30), [&early](const nlohmann::json& e) { early.push_back(e); }));
     const uint64_t job = accepted["job"].get<uint64_t>();
-    terminal->status("arrows move the front cross (Shift: coarse), Enter accepts, Esc aborts");
+    terminal->status("arrows move the front cross (Shift: one coarse step, Tab: fine/coarse), Enter accepts, Esc aborts");
     // Returns the job's result once its DONE came, nothing for any other message.
     auto handle = [&](const nlohmann::json& m) -> std::optional<Result<nlohmann::json>> {
       const std::string cls = m.value("class", "");
