@@ -104,7 +104,8 @@ ctl status --json > "$out/status_end.json" 2>/dev/null
 seconds=$(awk -v a="$t_start" -v b="$(date +%s.%N)" 'BEGIN{printf "%.1f", b - a}')
 printf '{"class":"SESSION","started_utc":"%s","seconds":%s,"machine":"%s (%s cores)","rig_id":"sim-system2"}\n' \
   "$started_utc" "$seconds" "$(uname -n)" "$(nproc)" > "$out/session.json"
-ctl shutdown > /dev/null 2>&1
+# frod stops on SIGTERM too, should froctl fail here: the wait below must not hang.
+ctl shutdown > /dev/null 2>&1 || kill -TERM "$frod_pid" 2>/dev/null
 wait "$frod_pid" 2>/dev/null
 "$froctl" report --dir "$out" --json > "$out/report.json" || { echo "report failed" >&2; exit 1; }
 echo "bench session written to $out/report.html ($(printf '%.0f' "$seconds") s)"
