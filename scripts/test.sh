@@ -1,22 +1,24 @@
 #!/usr/bin/env bash
 # Builds fro and passes its tests: the README's test command, and what .ci/run calls.
-#   stages (FRO_TEST_STAGES, default "default asan tsan"):
+#   stages (FRO_TEST_STAGES, default "default asan tsan fuzz"):
 #     default  RelWithDebInfo, x86-64-v3, the whole suite
 #     asan     ASan + UBSan build, the suites verified clean under it (FRO_ASAN_LABELS)
 #     tsan     TSan build, the threaded suites verified clean under it (FRO_TSAN_LABELS)
-#     fuzz     libFuzzer targets (clang, every library instrumented), each for a bounded time;
-#              not in the default set until a full clang build has been verified (docs/RELIABILITY.md)
-# The sanitizer stages cover the suites whose owners ran them clean under that sanitizer; the rest
-# are listed in docs/RELIABILITY.md and join the labels once verified. FRO_ASAN_LABELS=all runs all.
+#     fuzz     libFuzzer targets (clang; the libraries they call are instrumented too), each run for
+#              FRO_FUZZ_SECONDS (default 20) from fuzz/corpus/<name>/; a finding fails the stage
+# The sanitizer stages cover the suites verified clean under that sanitizer; FRO_ASAN_LABELS=all
+# runs everything. What each stage covers, its time on 2 cores and what it found:
+# docs/RELIABILITY.md, "CI stages". Each stage's build and test times are printed at the end.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
 
 bash scripts/install-deps.sh
 jobs=${FRO_JOBS:-$(nproc)}
-stages=${FRO_TEST_STAGES:-"default asan tsan"}
+stages=${FRO_TEST_STAGES:-"default asan tsan fuzz"}
 asan_labels=${FRO_ASAN_LABELS:-"core|optics|solver|capture|firmware_host"}
 tsan_labels=${FRO_TSAN_LABELS:-"firmware_host"}
+fuzz_seconds=${FRO_FUZZ_SECONDS:-20}
 export CTEST_OUTPUT_ON_FAILURE=1
 
 configure_and_build() {  # dir, "targets" (empty: all), extra cmake args...
@@ -28,38 +30,42 @@ configure_and_build() {  # dir, "targets" (empty: all), extra cmake args...
 asan_targets=${FRO_ASAN_TARGETS:-"test_core test_optics test_solver test_capture test_capture_gige test_capture_v4l2 test_firmware_host test_firmware_host_usb"}
 tsan_targets=${FRO_TSAN_TARGETS:-"test_firmware_host test_firmware_host_usb"}
 
+summary=""
+timed() {  # label, command...: runs the command and notes its wall time for the summary
+  local label=$1 start=$SECONDS; shift
+  "$@"
+  summary+="  $label: $((SECONDS - start)) s"$'\n'
+}
+
 for stage in $stages; do
   echo "=== fro test stage: $stage"
   case $stage in
     default)
-      configure_and_build build ""
-      (cd build && ctest -j "$jobs" --timeout 600)
+      timed "default build" configure_and_build build ""
+      timed "default tests" env -C build ctest -j "$jobs" --timeout 600
       ;;
     asan)
       if [ "$asan_labels" = all ]; then asan_targets=""; label_args=(-LE "no_sanitizer|crash"); else label_args=(-L "$asan_labels"); fi
-      configure_and_build build-asan "$asan_targets" -DFRO_SANITIZE=address,undefined -DFRO_BUILD_BENCHMARKS=OFF
-      (cd build-asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-         ctest -j "$jobs" --timeout 900 "${label_args[@]}")
+      timed "asan build" configure_and_build build-asan "$asan_targets" -DFRO_SANITIZE=address,undefined -DFRO_BUILD_BENCHMARKS=OFF
+      timed "asan tests" env -C build-asan ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+        ctest -j "$jobs" --timeout 900 "${label_args[@]}"
       ;;
     tsan)
-      configure_and_build build-tsan "$tsan_targets" -DFRO_SANITIZE=thread -DFRO_BUILD_BENCHMARKS=OFF
+      timed "tsan build" configure_and_build build-tsan "$tsan_targets" -DFRO_SANITIZE=thread -DFRO_BUILD_BENCHMARKS=OFF
       # Threaded suites only (label "threads"), of the modules verified under TSan.
-      (cd build-tsan && TSAN_OPTIONS=halt_on_error=1 ctest -j "$jobs" --timeout 900 -L threads -L "$tsan_labels")
+      timed "tsan tests" env -C build-tsan TSAN_OPTIONS=halt_on_error=1 ctest -j "$jobs" --timeout 900 -L threads -L "$tsan_labels"
       ;;
     fuzz)
-      if [ -f fuzz/CMakeLists.txt ]; then
-        # Every library is built with coverage instrumentation (fuzzer-no-link), so the fuzzers see
-        # inside the parsers they call; only the fuzz_* targets are built.
-        cmake -S "$root" -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_C_COMPILER=clang \
-          -DFRO_BUILD_FUZZERS=ON -DFRO_BUILD_TESTS=OFF -DFRO_BUILD_BENCHMARKS=OFF \
-          -DFRO_SANITIZE=fuzzer-no-link,address,undefined > build-fuzz.configure.log 2>&1 || { cat build-fuzz.configure.log; exit 1; }
-        cmake --build build-fuzz -j "$jobs" --target $(cd fuzz && ls *_fuzz.cpp | sed 's/_fuzz.cpp$//; s/^/fuzz_/')
-        bash scripts/run-fuzzers.sh build-fuzz "${FRO_FUZZ_SECONDS:-30}"
-      else
-        echo "fuzz: no fuzz/ targets yet"
-      fi
+      # The libraries the fuzzers call are built with coverage instrumentation (fuzzer-no-link), so
+      # the fuzzers see inside the parsers; only the fuzz_* targets and what they link are built
+      # (fuzz/CMakeLists.txt).
+      fuzzers=$(cd fuzz && ls *_fuzz.cpp | sed 's/_fuzz.cpp$//; s/^/fuzz_/')
+      timed "fuzz build" configure_and_build build-fuzz "$fuzzers" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_C_COMPILER=clang \
+        -DFRO_BUILD_FUZZERS=ON -DFRO_BUILD_TESTS=OFF -DFRO_BUILD_BENCHMARKS=OFF -DFRO_SANITIZE=fuzzer-no-link,address,undefined
+      timed "fuzz runs" bash scripts/run-fuzzers.sh build-fuzz "$fuzz_seconds"
       ;;
     *) echo "unknown stage '$stage'" >&2; exit 2 ;;
   esac
 done
-echo "=== fro tests: all stages passed ($stages)"
+echo "=== fro tests: all stages passed ($stages) in $SECONDS s"
+printf '%s' "$summary"
