@@ -48,6 +48,9 @@ cat > "$out/rig.json" <<'EOF'
 }
 EOF
 
+# OpenMP threads sleep at barriers instead of spinning: frod runs capture, streaming and solver
+# threads on few cores, where a spinning thread steals a core the others need (docs/PERFORMANCE.md).
+export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-passive}
 "$frod" --config "$out/rig.json" --socket "$sock" > "$out/frod.log" 2>&1 &
 frod_pid=$!
 cleanup() {
