@@ -3,7 +3,7 @@
 #   stages (FRO_TEST_STAGES, default "default asan tsan fuzz"):
 #     default  RelWithDebInfo, x86-64-v3, the whole suite
 #     asan     ASan + UBSan build, the suites verified clean under it (FRO_ASAN_LABELS)
-#     tsan     TSan build, the threaded suites verified clean under it (FRO_TSAN_LABELS)
+#     tsan     TSan build of the threaded suites, every test labelled "threads" (FRO_TSAN_LABELS)
 #     fuzz     libFuzzer targets (clang; the libraries they call are instrumented too), each run for
 #              FRO_FUZZ_SECONDS (default 20) from fuzz/corpus/<name>/; a finding fails the stage
 # The sanitizer stages cover the suites verified clean under that sanitizer; FRO_ASAN_LABELS=all
@@ -17,9 +17,11 @@ bash scripts/install-deps.sh
 jobs=${FRO_JOBS:-$(nproc)}
 stages=${FRO_TEST_STAGES:-"default asan tsan fuzz"}
 asan_labels=${FRO_ASAN_LABELS:-"core|optics|solver|capture|firmware_host"}
-tsan_labels=${FRO_TSAN_LABELS:-"firmware_host"}
+tsan_labels=${FRO_TSAN_LABELS:-threads}
 fuzz_seconds=${FRO_FUZZ_SECONDS:-20}
 export CTEST_OUTPUT_ON_FAILURE=1
+# Sanitizer suppressions, third-party uninstrumented code only (each entry says what was seen).
+supp=$root/scripts/sanitizers
 
 configure_and_build() {  # dir, "targets" (empty: all), extra cmake args...
   local dir=$1 targets=$2; shift 2
@@ -28,7 +30,9 @@ configure_and_build() {  # dir, "targets" (empty: all), extra cmake args...
 }
 # The test executables of the suites each sanitizer stage runs (all of them with FRO_ASAN_LABELS=all).
 asan_targets=${FRO_ASAN_TARGETS:-"test_core test_optics test_solver test_capture test_capture_gige test_capture_v4l2 test_firmware_host test_firmware_host_usb"}
-tsan_targets=${FRO_TSAN_TARGETS:-"test_firmware_host test_firmware_host_usb"}
+# The tsan stage builds the executables holding a test labelled "threads" (test_daemon brings frod and
+# froctl, which its process tests start).
+tsan_targets=${FRO_TSAN_TARGETS:-"test_daemon test_sim test_solver test_perf test_firmware_host_usb"}
 
 summary=""
 timed() {  # label, command...: runs the command and notes its wall time for the summary
@@ -52,8 +56,13 @@ for stage in $stages; do
       ;;
     tsan)
       timed "tsan build" configure_and_build build-tsan "$tsan_targets" -DFRO_SANITIZE=thread -DFRO_BUILD_BENCHMARKS=OFF
-      # Threaded suites only (label "threads"), of the modules verified under TSan.
-      timed "tsan tests" env -C build-tsan TSAN_OPTIONS=halt_on_error=1 ctest -j "$jobs" --timeout 900 -L threads -L "$tsan_labels"
+      # Threaded tests only (label "threads"). OMP_THREAD_LIMIT=1: libgomp is not instrumented, so TSan
+      # cannot see how it orders a parallel region's threads and reports every multi-threaded region
+      # as racing (seen in sim/render.cpp and the stream's align stage); OpenMP regions therefore run
+      # on one thread here, and their 1-vs-2-thread results are checked by the default stage's
+      # Parallel* and Determinism tests. fro's own threads are checked in full.
+      timed "tsan tests" env -C build-tsan TSAN_OPTIONS="halt_on_error=1:suppressions=$supp/tsan.supp" OMP_THREAD_LIMIT=1 \
+        ctest -j "$jobs" --timeout 900 -L "$tsan_labels"
       ;;
     fuzz)
       # The libraries the fuzzers call are built with coverage instrumentation (fuzzer-no-link), so
