@@ -2,12 +2,13 @@
 # Builds fro and passes its tests: the README's test command, and what .ci/run calls.
 #   stages (FRO_TEST_STAGES, default "default asan tsan fuzz"):
 #     default  RelWithDebInfo, x86-64-v3, the whole suite
-#     asan     ASan + UBSan build, the suites verified clean under it (FRO_ASAN_LABELS)
+#     asan     ASan + UBSan build of everything; the whole suite but the tests labelled "crash" (the
+#              SIGKILL rounds of scripts/crash-safety.sh) or "no_sanitizer" (FRO_ASAN_LABELS=<regex>
+#              runs only the tests with those labels)
 #     tsan     TSan build of the threaded suites, every test labelled "threads" (FRO_TSAN_LABELS)
 #     fuzz     libFuzzer targets (clang; the libraries they call are instrumented too), each run for
 #              FRO_FUZZ_SECONDS (default 20) from fuzz/corpus/<name>/; a finding fails the stage
-# The sanitizer stages cover the suites verified clean under that sanitizer; FRO_ASAN_LABELS=all
-# runs everything. What each stage covers, its time on 2 cores and what it found:
+# What each stage covers, its time on 2 cores and what it found:
 # docs/RELIABILITY.md, "CI stages". Each stage's build and test times are printed at the end.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,7 +17,7 @@ root=$(pwd)
 bash scripts/install-deps.sh
 jobs=${FRO_JOBS:-$(nproc)}
 stages=${FRO_TEST_STAGES:-"default asan tsan fuzz"}
-asan_labels=${FRO_ASAN_LABELS:-"core|optics|solver|capture|firmware_host"}
+asan_labels=${FRO_ASAN_LABELS:-all}
 tsan_labels=${FRO_TSAN_LABELS:-threads}
 fuzz_seconds=${FRO_FUZZ_SECONDS:-20}
 export CTEST_OUTPUT_ON_FAILURE=1
@@ -28,8 +29,8 @@ configure_and_build() {  # dir, "targets" (empty: all), extra cmake args...
   cmake -S "$root" -B "$dir" -G Ninja "$@" > "$dir.configure.log" 2>&1 || { cat "$dir.configure.log"; return 1; }
   if [ -n "$targets" ]; then cmake --build "$dir" -j "$jobs" --target $targets; else cmake --build "$dir" -j "$jobs"; fi
 }
-# The test executables of the suites each sanitizer stage runs (all of them with FRO_ASAN_LABELS=all).
-asan_targets=${FRO_ASAN_TARGETS:-"test_core test_optics test_solver test_capture test_capture_gige test_capture_v4l2 test_firmware_host test_firmware_host_usb"}
+# The asan stage builds everything (FRO_ASAN_TARGETS narrows it, with FRO_ASAN_LABELS).
+asan_targets=${FRO_ASAN_TARGETS:-""}
 # The tsan stage builds the executables holding a test labelled "threads" (test_daemon brings frod and
 # froctl, which its process tests start).
 tsan_targets=${FRO_TSAN_TARGETS:-"test_daemon test_sim test_solver test_perf test_firmware_host_usb"}
@@ -49,7 +50,7 @@ for stage in $stages; do
       timed "default tests" env -C build ctest -j "$jobs" --timeout 600
       ;;
     asan)
-      if [ "$asan_labels" = all ]; then asan_targets=""; label_args=(-LE "no_sanitizer|crash"); else label_args=(-L "$asan_labels"); fi
+      if [ "$asan_labels" = all ]; then label_args=(-LE "no_sanitizer|crash"); else label_args=(-L "$asan_labels"); fi
       timed "asan build" configure_and_build build-asan "$asan_targets" -DFRO_SANITIZE=address,undefined -DFRO_BUILD_BENCHMARKS=OFF
       timed "asan tests" env -C build-asan ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
         ctest -j "$jobs" --timeout 900 "${label_args[@]}"
