@@ -2,9 +2,9 @@
 # Builds fro and passes its tests: the README's test command, and what .ci/run calls.
 #   stages (FRO_TEST_STAGES, default "default asan tsan fuzz"):
 #     default  RelWithDebInfo, x86-64-v3, the whole suite
-#     asan     ASan + UBSan build of everything; the whole suite but the tests labelled "crash" (the
-#              SIGKILL rounds of scripts/crash-safety.sh) or "no_sanitizer" (FRO_ASAN_LABELS=<regex>
-#              runs only the tests with those labels)
+#     asan     ASan + UBSan build of everything; the whole suite, the crash-safety rounds included
+#              (only a test labelled "no_sanitizer" would stay out; FRO_ASAN_LABELS=<regex> runs only
+#              the tests with those labels)
 #     tsan     TSan build of the threaded suites, every test labelled "threads" (FRO_TSAN_LABELS)
 #     fuzz     libFuzzer targets (clang; the libraries they call are instrumented too), each run for
 #              FRO_FUZZ_SECONDS (default 20) from fuzz/corpus/<name>/; a finding fails the stage
@@ -50,7 +50,7 @@ for stage in $stages; do
       timed "default tests" env -C build ctest -j "$jobs" --timeout 600
       ;;
     asan)
-      if [ "$asan_labels" = all ]; then label_args=(-LE "no_sanitizer|crash"); else label_args=(-L "$asan_labels"); fi
+      if [ "$asan_labels" = all ]; then label_args=(-LE no_sanitizer); else label_args=(-L "$asan_labels"); fi
       timed "asan build" configure_and_build build-asan "$asan_targets" -DFRO_SANITIZE=address,undefined -DFRO_BUILD_BENCHMARKS=OFF
       timed "asan tests" env -C build-asan ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
         ctest -j "$jobs" --timeout 900 "${label_args[@]}"
