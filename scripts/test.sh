@@ -21,6 +21,9 @@ asan_labels=${FRO_ASAN_LABELS:-all}
 tsan_labels=${FRO_TSAN_LABELS:-threads}
 fuzz_seconds=${FRO_FUZZ_SECONDS:-20}
 export CTEST_OUTPUT_ON_FAILURE=1
+# ctest runs two suites at once on two cores: OpenMP threads that spin at barriers would steal the
+# other suite's core (docs/PERFORMANCE.md, "OpenMP's spinning threads").
+export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-passive}
 # Sanitizer suppressions, third-party uninstrumented code only (each entry says what was seen).
 supp=$root/scripts/sanitizers
 
