@@ -149,6 +149,18 @@ class Frod : public ::testing::Test {
     std::ifstream f(dir_ / "frod.log");
     return std::string(std::istreambuf_iterator<char>(f), {});
   }
+  // Sends a job request on `c` and reads until the job is under way (its first PROGRESS event).
+  ::testing::AssertionResult start_job(Client& c, const nlohmann::json& request) {
+    auto accepted = c.call(request, 10s);
+    if (!accepted.ok()) return ::testing::AssertionFailure() << accepted.status().to_string();
+    if ((*accepted)["class"] != "ACCEPTED") return ::testing::AssertionFailure() << accepted->dump();
+    for (int i = 0; i < 100; ++i) {
+      auto m = c.read(20s);
+      if (!m.ok()) return ::testing::AssertionFailure() << m.status().to_string() << log();
+      if ((*m)["class"] == "PROGRESS") return ::testing::AssertionSuccess();
+    }
+    return ::testing::AssertionFailure() << request.dump() << ": no PROGRESS in 100 messages";
+  }
 
   std::string frod_, socket_, calibration_;
   fs::path dir_;
@@ -232,17 +244,8 @@ TEST_F(Frod, SigtermDuringCalibrationStopsCleanlyAndKeepsThePreviousCalibrationF
   start();
   auto c = client();
   ASSERT_TRUE(c);
-  auto accepted = c->call({{"cmd", "calibrate_axis"}}, 10s);
-  ASSERT_TRUE(accepted.ok()) << accepted.status().to_string();
-  ASSERT_EQ((*accepted)["class"], "ACCEPTED");
   // Wait until it is under way (its first stage move), then stop the daemon.
-  bool under_way = false;
-  for (int i = 0; i < 100 && !under_way; ++i) {
-    auto m = c->read(20s);
-    ASSERT_TRUE(m.ok()) << m.status().to_string() << log();
-    under_way = (*m)["class"] == "PROGRESS";
-  }
-  ASSERT_TRUE(under_way);
+  ASSERT_TRUE(start_job(*c, {{"cmd", "calibrate_axis"}}));
   const int status = stop(SIGTERM);
   ASSERT_NE(status, -1) << "frod did not stop within 10 s of SIGTERM: " << log();
   EXPECT_TRUE(WIFEXITED(status)) << log();
@@ -281,16 +284,7 @@ TEST_F(Frod, CameraVanishingMidCalibrationEndsTheJobInTheFaultState) {
   start();
   auto c = client();
   ASSERT_TRUE(c);
-  auto accepted = c->call({{"cmd", "calibrate_color"}}, 10s);
-  ASSERT_TRUE(accepted.ok()) << accepted.status().to_string();
-  ASSERT_EQ((*accepted)["class"], "ACCEPTED");
-  bool under_way = false;
-  for (int i = 0; i < 100 && !under_way; ++i) {
-    auto m = c->read(20s);
-    ASSERT_TRUE(m.ok()) << m.status().to_string() << log();
-    under_way = (*m)["class"] == "PROGRESS";
-  }
-  ASSERT_TRUE(under_way);
+  ASSERT_TRUE(start_job(*c, {{"cmd", "calibrate_color"}}));
   ASSERT_EQ(call({{"cmd", "sim_fault"}, {"device", "camera"}, {"action", "unplug"}})["class"], "SIM_FAULT");
   std::optional<nlohmann::json> done;
   for (int i = 0; i < 200 && !done; ++i) {
