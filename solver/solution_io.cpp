@@ -66,8 +66,8 @@ nlohmann::json to_json(const SolveSummary& s) {
 nlohmann::json solution_json(const ProblemSpec& spec, const SolveOptions& o, const SolveSummary& summary) {
   nlohmann::json settings = {
       {"method", to_string(o.method)},   {"model", to_string(o.model)},         {"solver", to_string(o.solver)},
-      {"targets", to_string(o.targets)},
-      {"iterations", o.iterations},      {"relaxation", o.relaxation},         {"tolerance", o.tolerance},
+      {"targets", to_string(o.targets)}, {"iterations", o.iterations},   {"relaxation", o.relaxation},
+      {"prior_weight", o.prior_weight},  {"tolerance", o.tolerance},
       {"start", to_string(o.start)},     {"lfs_views_per_side", o.lfs_views_per_side}, {"eyebox_m", o.eyebox_m},
   };
   return {{"class", "SOLUTION"}, {"problem", to_json(spec)}, {"settings", settings}, {"summary", to_json(summary)}};

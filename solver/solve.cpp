@@ -81,6 +81,8 @@ Status validate(const SolveOptions& o) {
     return InvalidArgument("iterations: must be in [0, 100000], got " + std::to_string(o.iterations));
   if (!(o.relaxation > 0 && o.relaxation < 2))
     return InvalidArgument("relaxation: SART's lambda must be in (0, 2), got " + std::to_string(o.relaxation));
+  if (!(std::isfinite(o.prior_weight) && o.prior_weight >= 0))
+    return InvalidArgument("prior_weight: must be finite and >= 0, got " + std::to_string(o.prior_weight));
   if (o.solver == SolverKind::kFista && o.relaxation > 1)
     return InvalidArgument("relaxation: FISTA's step must be in (0, 1] (the SART-preconditioned Lipschitz bound), got " +
                            std::to_string(o.relaxation));
@@ -282,6 +284,7 @@ struct Solver::Impl {
   std::vector<float> row_weights;   // per row of y (views x kept rows)
   std::vector<float> inv_row_sums;  // 1 / (P 1), 0 where the row sees nothing
   std::vector<float> inv_col_sums;  // 1 / (P^T w), 0 where no weighted row sees the pixel
+  std::vector<float> col_sums;      // P^T w
   double weight_total = 0;
   MemoryEstimate memory;
   double setup_s = 0;
@@ -335,6 +338,7 @@ Result<std::unique_ptr<Solver>> Solver::create(const ProblemSpec& spec, const So
     im.inv_col_sums.resize(cs.size());
     for (size_t i = 0; i < rs.size(); ++i) im.inv_row_sums[i] = rs[i] > 1e-12f ? 1.f / rs[i] : 0.f;
     for (size_t i = 0; i < cs.size(); ++i) im.inv_col_sums[i] = cs[i] > 1e-12f ? 1.f / cs[i] : 0.f;
+    im.col_sums = std::move(cs);
   }
   im.setup_s = now_s() - t0;
   return s;
@@ -446,11 +450,20 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   const float lambda = static_cast<float>(o.relaxation);
   const auto& wr = im.row_weights;
   const auto& irs = im.inv_row_sums;
-  const auto& ics = im.inv_col_sums;
+  // With a prior, the per-pixel step is 1 / (c + mu) and the correction gains mu (l0 - l).
+  const float mu = static_cast<float>(o.prior_weight);
+  std::vector<float> prior_inv;
+  if (mu > 0) {
+    prior_inv.resize(static_cast<size_t>(cols));
+    for (std::int64_t i = 0; i < cols; ++i) prior_inv[i] = 1.f / (im.col_sums[i] + mu);
+  }
+  const auto& ics = mu > 0 ? prior_inv : im.inv_col_sums;
+  std::vector<float> x0;
   int iterations_run = 0;
   Termination termination = Termination::kIterationLimit;
   for (int c = 0; c < channels; ++c) {
     detail::pack_channel(layers, c, spec.stack, x.data());
+    if (mu > 0) x0 = x;
     const float* b = targets.data() + static_cast<size_t>(c) * rows;
     // residual(z): res = b - P z, returns the weighted RMS.
     auto residual = [&](const std::vector<float>& z) {
@@ -459,13 +472,18 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
       for (std::int64_t i = 0; i < rows; ++i) res[i] = b[i] - px[i];
       return weighted_rms(res, wr, im.weight_total);
     };
-    // grad = D P^T W M res: SART's correction direction.
-    auto correction = [&]() {
+    // grad = D (P^T W M res + mu (x0 - z)): SART's correction direction at z (mu = 0: no prior).
+    auto correction = [&](const std::vector<float>& z) {
 #pragma omp parallel for if (rows > 32768)
       for (std::int64_t i = 0; i < rows; ++i) res[i] *= wr[i] * irs[i];
       P.adjoint(res.data(), grad.data());
+      if (mu > 0) {
 #pragma omp parallel for if (cols > 32768)
-      for (std::int64_t i = 0; i < cols; ++i) grad[i] *= ics[i];
+        for (std::int64_t i = 0; i < cols; ++i) grad[i] = (grad[i] + mu * (x0[i] - z[i])) * ics[i];
+      } else {
+#pragma omp parallel for if (cols > 32768)
+        for (std::int64_t i = 0; i < cols; ++i) grad[i] *= ics[i];
+      }
     };
     std::vector<double> history;
     double rms = residual(x);
@@ -478,7 +496,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
           term = Termination::kCancelled;
           break;
         }
-        correction();
+        correction(x);
 #pragma omp parallel for if (cols > 32768)
         for (std::int64_t i = 0; i < cols; ++i) x[i] = std::clamp(x[i] + lambda * grad[i], 0.f, 1.f);
         const double next = residual(x);
@@ -514,7 +532,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
             break;
           }
         }
-        correction();
+        correction(extr);
         const double restart_dot = ordered_sum(cols, [&](std::int64_t i) {
           const float xn = std::clamp(extr[i] + lambda * grad[i], 0.f, 1.f);
           x[i] = xn;

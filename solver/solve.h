@@ -53,6 +53,13 @@ struct SolveOptions {
   double relaxation = 1.0;  // SART's lambda, in (0, 2)
   // Stop early when the relative drop of the residual over one iteration is below this (0: never).
   double tolerance = 0.0;
+  // Weight mu of a pull toward the start layers (Tikhonov): each layer pixel's update becomes
+  // (P'^T M r + mu (l0 - l)) / (c + mu), c its weighted column sum. 0 (default) is the paper's SART.
+  // Why: with step weights, the layer pixels seen only by the rim of the foveas are barely
+  // constrained; plain SART drives them to 0 or 1 over the iterations, which shows as a bright
+  // ring in every other gaze's periphery (docs/REPRODUCTION.md). A mu of about the column sum of a
+  // rim pixel holds those at the start and leaves the well-seen pixels (c >> mu) as they were.
+  double prior_weight = 0.0;
   StartKind start = StartKind::kAuto;
   std::vector<cv::Mat> warm_start;  // kWarm: one image per layer, CV_32FC1 or CV_32FC3, layer sizes
   // lfs: an n x n grid of pinholes spanning the eye-box (metres, full width).

@@ -136,6 +136,53 @@ TEST(SolveTest, RefusesBadOptionsNamingTheField) {
   EXPECT_EQ(solve(plane_scene(), s, quick()).status().code(), ErrorCode::kOutOfRange);
 }
 
+// The prior (SolveOptions::prior_weight): with step weights, the layer pixels only the rim of the
+// foveas sees have tiny column sums, so plain SART's steps 1/c drive them to the bounds, and the
+// periphery of every gaze pays (docs/REPRODUCTION.md). A small prior holds them at the start.
+TEST(SolveTest, PriorHoldsTheRimPixelsOfStepWeightsAndKeepsTheFovea) {
+  ProblemSpec spec = small_spec();
+  spec.stack = optics::LayerStack::with_depths({1.6, 0.4}, {96, 48, 38.0, 19.0});
+  spec.retina = {160, 80, 38.0, 19.0};
+  spec.weights = WeightKind::kStep;
+  spec.pupil_samples = 5;
+  const Scene scene = plane_scene(1.0, 96, 48);
+  SolveOptions plain = quick(100), prior = quick(100);
+  prior.prior_weight = 0.1;
+  auto rp = solve(scene, spec, plain), rq = solve(scene, spec, prior);
+  ASSERT_TRUE(rp.ok() && rq.ok()) << rp.status().to_string() << rq.status().to_string();
+  auto mp = evaluate_layers(rp->layers, scene, spec, 5), mq = evaluate_layers(rq->layers, scene, spec, 5);
+  ASSERT_TRUE(mp.ok() && mq.ok());
+  // The whole image (every gaze's periphery) gains; the foveas keep what plain SART gave them.
+  EXPECT_GT(mq->worst_gaze_fpsnr_db, mp->worst_gaze_fpsnr_db + 2.0)
+      << mq->worst_gaze_fpsnr_db << " against " << mp->worst_gaze_fpsnr_db;
+  EXPECT_GT(mq->worst_gaze_fpsnr_central_db, mp->worst_gaze_fpsnr_central_db - 0.6)
+      << mq->worst_gaze_fpsnr_central_db << " against " << mp->worst_gaze_fpsnr_central_db;
+  // Plain SART pushes more layer pixels onto the bounds than SART with the prior.
+  auto at_bounds = [](const std::vector<cv::Mat>& layers) {
+    int n = 0;
+    for (const auto& l : layers) n += cv::countNonZero(l <= 1e-6) + cv::countNonZero(l >= 1 - 1e-6);
+    return n;
+  };
+  EXPECT_LT(at_bounds(rq->layers), at_bounds(rp->layers));
+  // A prior that dominates every column sum keeps the start.
+  SolveOptions held = quick(20);
+  held.prior_weight = 1e6;
+  auto rh = solve(scene, spec, held);
+  auto start = linear_blend(scene, spec.stack);
+  ASSERT_TRUE(rh.ok() && start.ok());
+  for (size_t j = 0; j < start->size(); ++j) EXPECT_LT(cv::norm((*start)[j], rh->layers[j], cv::NORM_INF), 1e-3) << j;
+}
+
+TEST(SolveTest, RefusesABadPriorWeightNamingIt) {
+  for (double bad : {-0.1, std::nan("")}) {
+    SolveOptions o = quick();
+    o.prior_weight = bad;
+    auto r = solve(plane_scene(), small_spec(), o);
+    EXPECT_EQ(r.status().code(), ErrorCode::kInvalidArgument) << bad;
+    EXPECT_NE(r.status().message().find("prior_weight"), std::string::npos) << r.status().to_string();
+  }
+}
+
 // --- Stability at the extremes -------------------------------------------------------------
 
 TEST(ExtremesTest, LayersAtTheSameDepthStayBoundedAndConverge) {

@@ -57,6 +57,9 @@ class SolveCommand final : public cli::Command {
              "exact | fast: target retinal images traced (default) or from the fast model's blur + warp per scene plane");
     o.option("--iters", &iters_, "Iterations (default 100)");
     o.option("--relaxation", &relaxation_, "SART's lambda in (0, 2); FISTA's step in (0, 1]");
+    o.option("--prior-weight", &prior_weight_,
+             "Pull toward the start layers (Tikhonov mu, >= 0; 0: the paper's plain SART). Holds the layer pixels that "
+             "only the rim of the foveas sees (docs/REPRODUCTION.md)");
     o.option("--start", &start_, "auto (linear blending) | zero | half | blend | warm (needs --warm)");
     o.option("--warm", &warm_, "Warm start from this layers folder (a previous solution)");
     o.option("--lfs-views", &lfs_views_, "lfs: pinhole views per side across the eye-box");
@@ -126,6 +129,7 @@ class SolveCommand final : public cli::Command {
       FRO_ASSIGN_OR_RETURN(opt.targets, solver::parse_target_kind(targets_.empty() ? "exact" : targets_));
     }
     opt.relaxation = relaxation_;
+    opt.prior_weight = prior_weight_;
     opt.lfs_views_per_side = lfs_views_;
     opt.eyebox_m = eyebox_mm_ / 1000.0;
     opt.threads = threads_;
@@ -183,7 +187,7 @@ class SolveCommand final : public cli::Command {
               targets_;
   solver_cli::RigFlags rig_;
   int iters_ = -1, lfs_views_ = 5, metrics_samples_ = 11, threads_ = 0;
-  double relaxation_ = 1.0, eyebox_mm_ = 10.0;
+  double relaxation_ = 1.0, eyebox_mm_ = 10.0, prior_weight_ = 0.0;
 };
 
 }  // namespace
