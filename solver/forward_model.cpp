@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <memory>
+#include <mutex>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -368,6 +370,20 @@ class ExactModel final : public ForwardModel {
 // The fast model: B_{j,g} = K_{j,g} * x_j (a disk blur, the pupil samples' footprint at gaze 0,
 // per layer and focus group), then per view and layer a bilinear warp of B along the chief ray
 // (pupil centre sample; exact for that ray). Adjoint: splat, then correlate with the flipped kernel.
+//
+// Where the time goes and why it is laid out so (docs/PERFORMANCE.md, "Fast model kernels"):
+// - A view's kept rows (the fovea under step weights) read a small part of each blurred layer, so
+//   the blur is computed only on the layer pixels some tap of the focus group reads (`touched`, one
+//   column span per layer row), as direct sparse accumulation of the kernel's non-zero weights along
+//   each row span (vectorized); kernels with many non-zeros go to cv::filter2D (DFT) on the whole
+//   layer instead. The adjoint's splat images are zero outside the same spans, so its correlation
+//   reads only those.
+// - Warp taps are stored as three arrays (index, fx, fy: 12 bytes per tap instead of the 20 of a
+//   BilinearTap; the neighbour steps are the layer's), and a tap that leaves the panel points at a
+//   zero pixel past the end of the blurred image instead of taking a branch.
+// - Buffers live in a scratch pool reused across calls; each call runs one OpenMP region.
+// Every output element is computed by one thread in a fixed order, so results do not depend on the
+// thread count or the schedule.
 class FastModel final : public ForwardModel {
  public:
   explicit FastModel(ModelSetup setup) : ForwardModel(std::move(setup)) {
@@ -391,135 +407,354 @@ class FastModel final : public ForwardModel {
       }
       view_group_.push_back(g);
     }
-    for (int rep : group_views_) {
-      const View& v = setup_.views[rep];
-      for (size_t j = 0; j < L; ++j) kernels_.push_back(make_kernel(v, setup_.stack.layers[j]));
+    for (size_t j = 0; j < L; ++j) {
+      const auto& ls = setup_.stack.layers[j].sampling;
+      LayerGeometry lg;
+      lg.width = ls.width;
+      lg.height = ls.height;
+      lg.step_x = ls.width > 1 ? 1 : 0;
+      lg.step_y = ls.height > 1 ? ls.width : 0;
+      lg.zero_index = ls.width * ls.height;
+      layers_.push_back(lg);
     }
-    // Warp taps: the chief ray of each view onto each layer, for every kept row.
-    const std::int64_t R = rows_per_view();
-    warp_.resize(static_cast<size_t>(R * num_views() * L));
-    for (int v = 0; v < num_views(); ++v) {
-      View chief = setup_.views[v];
-      for (size_t j = 0; j < L; ++j) {
-        const auto& ls = setup_.stack.layers[j].sampling;
-        const PlaneMap pm = detail::make_plane_map(chief, {0, 0}, setup_.retina, setup_.stack.layers[j].depth_d, ls);
-        BilinearTap* out = warp_.data() + (static_cast<std::int64_t>(v) * L + j) * R;
-#pragma omp parallel for if (R > 32768)
-        for (std::int64_t r = 0; r < R; ++r) {
-          const std::int32_t p = kept_rows_[r];
-          double c, rw;
-          out[r] = pm.map(p % setup_.retina.width, p / setup_.retina.width, &c, &rw)
-                       ? detail::bilinear_tap(c, rw, ls.width, ls.height)
-                       : BilinearTap{};
-        }
-      }
-    }
+    for (int rep : group_views_)
+      for (size_t j = 0; j < L; ++j) kernels_.push_back(make_kernel(detail::disk_blur_kernel(setup_.views[rep], setup_.stack.layers[j])));
+    build_taps();
+    build_spans();
     setup_seconds_ = now_s() - t0;
   }
 
   std::string name() const override { return "fast (disk blur + chief-ray homography)"; }
 
   std::uint64_t memory_bytes() const override {
-    std::uint64_t b = warp_.capacity() * sizeof(BilinearTap);
-    for (const auto& k : kernels_) b += k.total() * 4;
+    std::uint64_t b = tap_index_.capacity() * 4 + tap_fx_.capacity() * 4 + tap_fy_.capacity() * 4;
+    for (const auto& k : kernels_) b += k.dense.total() * 4 + k.taps.capacity() * sizeof(KernelTap);
+    for (const auto& s : touched_) b += s.capacity() * sizeof(RowSpan);
+    // One scratch set (blurred layers and splat images per focus group).
     return b + static_cast<std::uint64_t>(group_views_.size()) * cols() * 4 * 2;
   }
 
   void apply(const float* x, float* y) const override {
-    const size_t L = setup_.stack.layers.size();
-    const size_t G = group_views_.size();
-    std::vector<cv::Mat> blurred(G * L);
-    for (size_t g = 0; g < G; ++g)
-      for (size_t j = 0; j < L; ++j) blurred[g * L + j] = blur(layer_mat(x, j), kernels_[g * L + j], false);
-    const std::int64_t R = rows_per_view();
-#pragma omp parallel for schedule(static) if (rows() > 32768)
-    for (int v = 0; v < num_views(); ++v) {
-      float* yv = y + view_offset(v);
-      std::fill(yv, yv + R, 0.f);
-      for (size_t j = 0; j < L; ++j) {
-        const float* img = blurred[view_group_[v] * L + j].ptr<float>();
-        const BilinearTap* taps = warp_.data() + (static_cast<std::int64_t>(v) * L + j) * R;
-        for (std::int64_t r = 0; r < R; ++r) yv[r] += detail::sample_bilinear(img, taps[r]);
+    const std::int64_t L = num_layers(), R = rows_per_view();
+    ScratchLease lease(*this);
+    Scratch& sc = lease.get();
+    const std::int64_t items = static_cast<std::int64_t>(apply_items_.size());
+#pragma omp parallel if (rows() > 32768)
+    {
+      // 1. The blurred layers, only where the warps read them.
+#pragma omp for schedule(dynamic, 4)
+      for (std::int64_t i = 0; i < items; ++i) {
+        const WorkItem& w = apply_items_[static_cast<size_t>(i)];
+        const size_t j = static_cast<size_t>(w.target) % static_cast<size_t>(L);
+        const float* src = x + layer_offset(static_cast<int>(j));
+        float* out = sc.blurred[static_cast<size_t>(w.target)].data();
+        if (w.row < 0) blur_whole(src, out, layers_[j], kernels_[static_cast<size_t>(w.target)], false);
+        else blur_row(src, out, layers_[j], kernels_[static_cast<size_t>(w.target)], w.row,
+                      touched_[static_cast<size_t>(w.target)][static_cast<size_t>(w.row)]);
+      }
+      // 2. The warps: every view reads its group's blurred layers.
+#pragma omp for schedule(static)
+      for (int v = 0; v < num_views(); ++v) {
+        float* yv = y + view_offset(v);
+        for (std::int64_t j = 0; j < L; ++j) {
+          const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
+          const float* img = sc.blurred[static_cast<size_t>(view_group_[v] * L + j)].data();
+          const std::int64_t base = (static_cast<std::int64_t>(v) * L + j) * R;
+          const std::int32_t* idx = tap_index_.data() + base;
+          const float* fx = tap_fx_.data() + base;
+          const float* fy = tap_fy_.data() + base;
+          const std::int32_t sx = lg.step_x, sy = lg.step_y;
+          if (j == 0) {
+            for (std::int64_t r = 0; r < R; ++r) yv[r] = sample(img, idx[r], sx, sy, fx[r], fy[r]);
+          } else {
+            for (std::int64_t r = 0; r < R; ++r) yv[r] += sample(img, idx[r], sx, sy, fx[r], fy[r]);
+          }
+        }
       }
     }
   }
 
   void adjoint(const float* y, float* x) const override {
-    const size_t L = setup_.stack.layers.size();
-    const size_t G = group_views_.size();
-    const std::int64_t R = rows_per_view();
-    std::vector<cv::Mat> acc(G * L);
-    for (size_t g = 0; g < G; ++g)
-      for (size_t j = 0; j < L; ++j) {
-        const auto& ls = setup_.stack.layers[j].sampling;
-        acc[g * L + j] = cv::Mat::zeros(ls.height, ls.width, CV_32FC1);
+    const std::int64_t L = num_layers(), G = static_cast<std::int64_t>(group_views_.size()), R = rows_per_view();
+    ScratchLease lease(*this);
+    Scratch& sc = lease.get();
+    const std::int64_t targets = G * L;
+    const std::int64_t items = static_cast<std::int64_t>(adjoint_items_.size());
+#pragma omp parallel if (rows() > 32768)
+    {
+      // 1. Splat: views of one group land in one image, so parallel over (group, layer) targets,
+      // each thread walking its target's views in order: no two threads write one image.
+#pragma omp for schedule(dynamic)
+      for (std::int64_t t = 0; t < targets; ++t) {
+        const size_t j = static_cast<size_t>(t % L);
+        const LayerGeometry& lg = layers_[j];
+        const FastKernel& k = kernels_[static_cast<size_t>(t)];
+        std::vector<float>& img = sc.acc[static_cast<size_t>(t)];
+        if (k.direct) {
+          // Only the touched spans can receive a splat; the correlation reads only those.
+          const auto& spans = touched_[static_cast<size_t>(t)];
+          for (int r = 0; r < lg.height; ++r)
+            if (spans[r].lo <= spans[r].hi)
+              std::fill(img.begin() + r * lg.width + spans[r].lo, img.begin() + r * lg.width + spans[r].hi + 1, 0.f);
+        } else {
+          std::fill(img.begin(), img.end(), 0.f);
+        }
+        float* im = img.data();
+        const std::int32_t sx = lg.step_x, sy = lg.step_y;
+        for (int v = 0; v < num_views(); ++v) {
+          if (view_group_[v] != static_cast<int>(t / L)) continue;
+          const float* yv = y + view_offset(v);
+          const std::int64_t base = (static_cast<std::int64_t>(v) * L + static_cast<std::int64_t>(j)) * R;
+          const std::int32_t* idx = tap_index_.data() + base;
+          const float* fx = tap_fx_.data() + base;
+          const float* fy = tap_fy_.data() + base;
+          for (std::int64_t r = 0; r < R; ++r) splat(im, idx[r], sx, sy, fx[r], fy[r], yv[r]);
+        }
+        if (!k.direct) blur_whole(im, sc.corr[static_cast<size_t>(t)].data(), lg, k, true);
       }
-    // Views of one group splat into the same image: parallel over (group, layer) targets, each
-    // thread walking that target's views, so no two threads write one image.
-#pragma omp parallel for schedule(dynamic) if (rows() > 32768)
-    for (std::int64_t t = 0; t < static_cast<std::int64_t>(G * L); ++t) {
-      const size_t g = static_cast<size_t>(t) / L, j = static_cast<size_t>(t) % L;
-      float* img = acc[t].ptr<float>();
-      for (int v = 0; v < num_views(); ++v) {
-        if (view_group_[v] != static_cast<int>(g)) continue;
-        const float* yv = y + view_offset(v);
-        const BilinearTap* taps = warp_.data() + (static_cast<std::int64_t>(v) * L + j) * R;
-        for (std::int64_t r = 0; r < R; ++r) detail::splat_bilinear(img, taps[r], yv[r]);
+      // 2. x_j = sum over groups, in group order, of the splat image correlated with the flipped kernel.
+#pragma omp for schedule(dynamic, 4)
+      for (std::int64_t i = 0; i < items; ++i) {
+        const WorkItem& w = adjoint_items_[static_cast<size_t>(i)];
+        const size_t j = static_cast<size_t>(w.target);
+        const LayerGeometry& lg = layers_[j];
+        float* xr = x + layer_offset(static_cast<int>(j)) + static_cast<std::int64_t>(w.row) * lg.width;
+        std::fill(xr, xr + lg.width, 0.f);
+        for (std::int64_t g = 0; g < G; ++g) {
+          const size_t t = static_cast<size_t>(g * L) + j;
+          const FastKernel& k = kernels_[t];
+          if (k.direct) {
+            correlate_row_adjoint(sc.acc[t].data(), xr, lg, k, w.row, touched_[t]);
+          } else {
+            const float* c = sc.corr[t].data() + static_cast<std::int64_t>(w.row) * lg.width;
+#pragma omp simd
+            for (int col = 0; col < lg.width; ++col) xr[col] += c[col];
+          }
+        }
       }
-    }
-    std::fill(x, x + cols(), 0.f);
-    for (size_t j = 0; j < L; ++j) {
-      cv::Mat xj = layer_mat(x, j);
-      for (size_t g = 0; g < G; ++g) xj += blur(acc[g * L + j], kernels_[g * L + j], true);
     }
   }
 
  private:
-  cv::Mat layer_mat(const float* x, size_t j) const {
-    const auto& ls = setup_.stack.layers[j].sampling;
-    return cv::Mat(ls.height, ls.width, CV_32FC1, const_cast<float*>(x + layer_offset(static_cast<int>(j))));
-  }
-
-  // The footprint of the pupil samples on layer j for a viewer focused at f, at gaze 0: sample s
-  // lands at tangent offset s (d_j - f), splatted bilinearly into a kernel of layer pixels.
-  cv::Mat make_kernel(const View& v, const optics::Layer& layer) const {
-    const double cu = layer.sampling.width / layer.sampling.tangent_span_x();
-    const double rv = layer.sampling.height / layer.sampling.tangent_span_y();
-    const double dd = layer.depth_d - v.focus_d;
-    double reach = 0;
-    for (const auto& s : v.samples) reach = std::max({reach, std::abs(s.sx * dd * cu), std::abs(s.sy * dd * rv)});
-    const int half = static_cast<int>(std::ceil(reach)) + 1;
-    cv::Mat k = cv::Mat::zeros(2 * half + 1, 2 * half + 1, CV_32FC1);
-    const float w = 1.f / static_cast<float>(v.samples.size());
-    for (const auto& s : v.samples) {
-      const double c = half + s.sx * dd * cu, r = half - s.sy * dd * rv;
-      const int c0 = static_cast<int>(std::floor(c)), r0 = static_cast<int>(std::floor(r));
-      const float fx = static_cast<float>(c - c0), fy = static_cast<float>(r - r0);
-      k.at<float>(r0, c0) += w * (1 - fx) * (1 - fy);
-      k.at<float>(r0, c0 + 1) += w * fx * (1 - fy);
-      k.at<float>(r0 + 1, c0) += w * (1 - fx) * fy;
-      k.at<float>(r0 + 1, c0 + 1) += w * fx * fy;
+  struct LayerGeometry {
+    int width = 0, height = 0;
+    std::int32_t step_x = 0, step_y = 0;  // the bilinear neighbours (0 for one-pixel-wide/high layers)
+    std::int32_t zero_index = 0;          // a pixel past the image that reads 0 with its neighbours
+    size_t padded() const { return static_cast<size_t>(width) * height + static_cast<size_t>(width) + 2; }
+  };
+  struct KernelTap {
+    int dr, dc;  // offset of the source pixel from the output pixel (correlation)
+    float w;
+  };
+  struct FastKernel {
+    cv::Mat dense;                // the kernel, for cv::filter2D
+    std::vector<KernelTap> taps;  // its non-zero weights, row-major (the order filter2D adds them)
+    bool direct = true;           // direct sparse accumulation on the touched spans, else filter2D
+  };
+  struct RowSpan {
+    int lo = 1, hi = 0;  // inclusive columns; lo > hi: empty
+  };
+  // One unit of parallel work: apply: a target (group * L + layer) and a row of it, or row -1 for
+  // the whole layer through filter2D; adjoint: a layer (target = layer) and a row of it.
+  struct WorkItem {
+    int target, row;
+  };
+  struct Scratch {
+    std::vector<std::vector<float>> blurred, acc, corr;  // [group * L + layer]
+  };
+  // Borrows a scratch set for one call (calls from several threads each get their own).
+  class ScratchLease {
+   public:
+    explicit ScratchLease(const FastModel& m) : m_(m) {
+      {
+        std::lock_guard<std::mutex> lock(m_.pool_mutex_);
+        if (!m_.pool_.empty()) {
+          s_ = std::move(m_.pool_.back());
+          m_.pool_.pop_back();
+        }
+      }
+      if (!s_) s_ = m_.make_scratch();
     }
-    // Trim empty borders (a pinhole gives a 1x1 kernel).
-    while (k.rows > 1 && cv::countNonZero(k.row(0)) == 0 && cv::countNonZero(k.row(k.rows - 1)) == 0 &&
-           cv::countNonZero(k.col(0)) == 0 && cv::countNonZero(k.col(k.cols - 1)) == 0)
-      k = k(cv::Rect(1, 1, k.cols - 2, k.rows - 2)).clone();
+    ~ScratchLease() {
+      std::lock_guard<std::mutex> lock(m_.pool_mutex_);
+      m_.pool_.push_back(std::move(s_));
+    }
+    ScratchLease(const ScratchLease&) = delete;
+    ScratchLease& operator=(const ScratchLease&) = delete;
+    Scratch& get() { return *s_; }
+
+   private:
+    const FastModel& m_;
+    std::unique_ptr<Scratch> s_;
+  };
+
+  static FastKernel make_kernel(const detail::DiskKernel& dk) {
+    FastKernel k;
+    k.dense = cv::Mat(dk.size, dk.size, CV_32FC1);
+    std::copy(dk.weights.begin(), dk.weights.end(), k.dense.ptr<float>());
+    const int h = dk.half();
+    for (int r = 0; r < dk.size; ++r)
+      for (int c = 0; c < dk.size; ++c) {
+        const float w = dk.weights[static_cast<size_t>(r) * dk.size + c];
+        if (w != 0.f) k.taps.push_back({r - h, c - h, w});
+      }
+    k.direct = k.taps.size() <= detail::kFastModelMaxDirectTaps;
     return k;
   }
 
-  // Correlation with zero borders; `adjoint` correlates with the point-reflected kernel.
-  static cv::Mat blur(const cv::Mat& src, const cv::Mat& kernel, bool adjoint) {
-    if (kernel.rows == 1 && kernel.cols == 1) return src * kernel.at<float>(0, 0);
-    cv::Mat k = kernel, out;
-    if (adjoint) cv::flip(kernel, k, -1);
-    cv::filter2D(src, out, CV_32F, k, cv::Point(-1, -1), 0, cv::BORDER_CONSTANT);
-    return out;
+  // The chief ray of each view onto each layer, for every kept row.
+  void build_taps() {
+    const size_t L = layers_.size();
+    const std::int64_t R = rows_per_view();
+    const size_t n = static_cast<size_t>(R) * num_views() * L;
+    tap_index_.resize(n);
+    tap_fx_.resize(n);
+    tap_fy_.resize(n);
+    for (int v = 0; v < num_views(); ++v) {
+      for (size_t j = 0; j < L; ++j) {
+        const auto& ls = setup_.stack.layers[j].sampling;
+        const PlaneMap pm = detail::make_plane_map(setup_.views[v], {0, 0}, setup_.retina, setup_.stack.layers[j].depth_d, ls);
+        const size_t base = (static_cast<size_t>(v) * L + j) * static_cast<size_t>(R);
+        const std::int32_t zero = layers_[j].zero_index;
+#pragma omp parallel for if (R > 32768)
+        for (std::int64_t r = 0; r < R; ++r) {
+          const std::int32_t p = kept_rows_[r];
+          double c, rw;
+          const BilinearTap t = pm.map(p % setup_.retina.width, p / setup_.retina.width, &c, &rw)
+                                    ? detail::bilinear_tap(c, rw, ls.width, ls.height)
+                                    : BilinearTap{};
+          const size_t i = base + static_cast<size_t>(r);
+          tap_index_[i] = t.index >= 0 ? t.index : zero;
+          tap_fx_[i] = t.index >= 0 ? t.fx : 0.f;
+          tap_fy_[i] = t.index >= 0 ? t.fy : 0.f;
+        }
+      }
+    }
   }
 
-  std::vector<int> view_group_;   // focus group of each view
-  std::vector<int> group_views_;  // a representative view of each group
-  std::vector<cv::Mat> kernels_;  // [group * L + layer]
-  std::vector<BilinearTap> warp_; // [(view * L + layer) * rows_per_view + row]
+  // The layer pixels each (group, layer) warp reads, and what that makes of the blur's work.
+  void build_spans() {
+    const size_t L = layers_.size(), G = group_views_.size();
+    const std::int64_t R = rows_per_view();
+    touched_.assign(G * L, {});
+    for (size_t t = 0; t < G * L; ++t) {
+      const LayerGeometry& lg = layers_[t % L];
+      std::vector<RowSpan>& sp = touched_[t];
+      sp.assign(static_cast<size_t>(lg.height), RowSpan{});
+      auto touch = [&](int r, int c) {
+        RowSpan& s = sp[static_cast<size_t>(r)];
+        if (s.lo > s.hi) s.lo = s.hi = c;
+        else s.lo = std::min(s.lo, c), s.hi = std::max(s.hi, c);
+      };
+      for (int v = 0; v < num_views(); ++v) {
+        if (static_cast<size_t>(view_group_[v]) != t / L) continue;
+        const std::int32_t* idx = tap_index_.data() + (static_cast<size_t>(v) * L + t % L) * static_cast<size_t>(R);
+        for (std::int64_t r = 0; r < R; ++r) {
+          if (idx[r] == lg.zero_index) continue;
+          const int row = idx[r] / lg.width, col = idx[r] % lg.width;
+          const int row2 = row + (lg.step_y ? 1 : 0), col2 = col + (lg.step_x ? 1 : 0);
+          touch(row, col), touch(row, col2), touch(row2, col), touch(row2, col2);
+        }
+      }
+    }
+    // Work lists. Whole-layer filter2D items first, so the dynamic schedule spreads the rows after them.
+    apply_items_.clear();
+    for (size_t t = 0; t < G * L; ++t)
+      if (!kernels_[t].direct) apply_items_.push_back({static_cast<int>(t), -1});
+    for (size_t t = 0; t < G * L; ++t) {
+      if (!kernels_[t].direct) continue;
+      for (int r = 0; r < layers_[t % L].height; ++r)
+        if (touched_[t][static_cast<size_t>(r)].lo <= touched_[t][static_cast<size_t>(r)].hi) apply_items_.push_back({static_cast<int>(t), r});
+    }
+    adjoint_items_.clear();
+    for (size_t j = 0; j < L; ++j)
+      for (int r = 0; r < layers_[j].height; ++r) adjoint_items_.push_back({static_cast<int>(j), r});
+  }
+
+  std::unique_ptr<Scratch> make_scratch() const {
+    auto s = std::make_unique<Scratch>();
+    const size_t L = layers_.size(), G = group_views_.size();
+    s->blurred.resize(G * L);
+    s->acc.resize(G * L);
+    s->corr.resize(G * L);
+    for (size_t t = 0; t < G * L; ++t) {
+      const LayerGeometry& lg = layers_[t % L];
+      s->blurred[t].assign(lg.padded(), 0.f);  // the padding past W*H stays 0: the zero pixel
+      s->acc[t].assign(lg.padded(), 0.f);
+      if (!kernels_[t].direct) s->corr[t].assign(static_cast<size_t>(lg.width) * lg.height, 0.f);
+    }
+    return s;
+  }
+
+  static float sample(const float* img, std::int32_t index, std::int32_t sx, std::int32_t sy, float fx, float fy) {
+    const float* p = img + index;
+    const float top = p[0] + fx * (p[sx] - p[0]);
+    const float bot = p[sy] + fx * (p[sy + sx] - p[sy]);
+    return top + fy * (bot - top);
+  }
+  static void splat(float* img, std::int32_t index, std::int32_t sx, std::int32_t sy, float fx, float fy, float value) {
+    float* p = img + index;
+    const float w00 = (1 - fx) * (1 - fy), w01 = fx * (1 - fy), w10 = (1 - fx) * fy, w11 = fx * fy;
+    p[0] += w00 * value;
+    p[sx] += w01 * value;
+    p[sy] += w10 * value;
+    p[sy + sx] += w11 * value;
+  }
+
+  // Row `row` of the blur of src over one column span: out(r, c) = sum_k w src(r + dr, c + dc),
+  // zero beyond the layer's border.
+  static void blur_row(const float* src, float* out, const LayerGeometry& lg, const FastKernel& k, int row, RowSpan span) {
+    float* o = out + static_cast<std::int64_t>(row) * lg.width;
+    std::fill(o + span.lo, o + span.hi + 1, 0.f);
+    for (const KernelTap& kt : k.taps) {
+      const int sr = row + kt.dr;
+      if (sr < 0 || sr >= lg.height) continue;
+      const int lo = std::max(span.lo, -kt.dc), hi = std::min(span.hi, lg.width - 1 - kt.dc);
+      const float* s = src + static_cast<std::int64_t>(sr) * lg.width + kt.dc;
+      const float w = kt.w;
+#pragma omp simd
+      for (int c = lo; c <= hi; ++c) o[c] += w * s[c];
+    }
+  }
+
+  // Row `row` of the correlation of the splat image with the flipped kernel, added to xr:
+  // xr(c) += sum_k w acc(row - dr, c - dc), reading only the touched spans (acc is zero elsewhere).
+  static void correlate_row_adjoint(const float* acc, float* xr, const LayerGeometry& lg, const FastKernel& k, int row,
+                                    const std::vector<RowSpan>& touched) {
+    for (const KernelTap& kt : k.taps) {
+      const int sr = row - kt.dr;
+      if (sr < 0 || sr >= lg.height) continue;
+      const RowSpan s = touched[static_cast<size_t>(sr)];
+      if (s.lo > s.hi) continue;
+      const int lo = std::max(0, s.lo + kt.dc), hi = std::min(lg.width - 1, s.hi + kt.dc);
+      const float* a = acc + static_cast<std::int64_t>(sr) * lg.width - kt.dc;
+      const float w = kt.w;
+#pragma omp simd
+      for (int c = lo; c <= hi; ++c) xr[c] += w * a[c];
+    }
+  }
+
+  // The whole layer through cv::filter2D (large kernels: OpenCV takes a DFT), zero borders.
+  static void blur_whole(const float* src, float* out, const LayerGeometry& lg, const FastKernel& k, bool adjoint) {
+    const cv::Mat s(lg.height, lg.width, CV_32FC1, const_cast<float*>(src));
+    cv::Mat o(lg.height, lg.width, CV_32FC1, out);
+    cv::Mat kernel = k.dense;
+    if (adjoint) cv::flip(k.dense, kernel, -1);
+    cv::filter2D(s, o, CV_32F, kernel, cv::Point(-1, -1), 0, cv::BORDER_CONSTANT);
+  }
+
+  std::vector<int> view_group_;       // focus group of each view
+  std::vector<int> group_views_;      // a representative view of each group
+  std::vector<LayerGeometry> layers_;
+  std::vector<FastKernel> kernels_;   // [group * L + layer]
+  // Warp taps, [(view * L + layer) * rows_per_view + row]: top-left pixel (or the layer's zero
+  // pixel), and the weights of the right and lower neighbours.
+  std::vector<std::int32_t> tap_index_;
+  std::vector<float> tap_fx_, tap_fy_;
+  std::vector<std::vector<RowSpan>> touched_;      // [group * L + layer][layer row]
+  std::vector<WorkItem> apply_items_, adjoint_items_;
+  mutable std::mutex pool_mutex_;
+  mutable std::vector<std::unique_ptr<Scratch>> pool_;
 };
 
 }  // namespace
@@ -530,7 +765,7 @@ std::uint64_t estimate_model_bytes(ModelKind kind, const ModelSetup& setup) {
   const double L = static_cast<double>(setup.stack.layers.size());
   double cols = 0;
   for (const auto& l : setup.stack.layers) cols += static_cast<double>(l.sampling.pixel_count());
-  if (kind == ModelKind::kFast) return static_cast<std::uint64_t>(rows * L * sizeof(BilinearTap) + cols * 4 * 2 * 16);
+  if (kind == ModelKind::kFast) return static_cast<std::uint64_t>(rows * L * 12 + cols * 4 * 2 * 16);  // 12: a tap's index, fx, fy
   // Exact, matrix-free: the plane maps only (rows are traced on the fly); the precomputed rows are
   // added by the model itself only when they fit its budget.
   double maps = 0;

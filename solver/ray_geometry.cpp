@@ -1,5 +1,7 @@
 #include "solver/ray_geometry.h"
 
+#include <algorithm>
+#include <cmath>
 #include <numeric>
 
 namespace fro::solver::detail {
@@ -34,6 +36,44 @@ PlaneMap make_plane_map(const View& view, const optics::PupilSample& s, const op
     pm.b[k] = -rv * tv + r0 * dz;
   }
   return pm;
+}
+
+DiskKernel disk_blur_kernel(const View& v, const optics::Layer& layer) {
+  const double cu = layer.sampling.width / layer.sampling.tangent_span_x();
+  const double rv = layer.sampling.height / layer.sampling.tangent_span_y();
+  const double dd = layer.depth_d - v.focus_d;
+  double reach = 0;
+  for (const auto& s : v.samples) reach = std::max({reach, std::abs(s.sx * dd * cu), std::abs(s.sy * dd * rv)});
+  const int half = static_cast<int>(std::ceil(reach)) + 1;
+  DiskKernel k;
+  k.size = 2 * half + 1;
+  k.weights.assign(static_cast<size_t>(k.size) * k.size, 0.f);
+  auto at = [&](int r, int c) -> float& { return k.weights[static_cast<size_t>(r) * k.size + c]; };
+  const float w = 1.f / static_cast<float>(v.samples.size());
+  for (const auto& s : v.samples) {
+    const double c = half + s.sx * dd * cu, r = half - s.sy * dd * rv;
+    const int c0 = static_cast<int>(std::floor(c)), r0 = static_cast<int>(std::floor(r));
+    const float fx = static_cast<float>(c - c0), fy = static_cast<float>(r - r0);
+    at(r0, c0) += w * (1 - fx) * (1 - fy);
+    at(r0, c0 + 1) += w * fx * (1 - fy);
+    at(r0 + 1, c0) += w * (1 - fx) * fy;
+    at(r0 + 1, c0 + 1) += w * fx * fy;
+  }
+  // Trim empty outer rings.
+  auto ring_empty = [&]() {
+    for (int i = 0; i < k.size; ++i)
+      if (at(0, i) != 0.f || at(k.size - 1, i) != 0.f || at(i, 0) != 0.f || at(i, k.size - 1) != 0.f) return false;
+    return true;
+  };
+  while (k.size > 1 && ring_empty()) {
+    const int n = k.size - 2;
+    std::vector<float> inner(static_cast<size_t>(n) * n);
+    for (int r = 0; r < n; ++r)
+      for (int c = 0; c < n; ++c) inner[static_cast<size_t>(r) * n + c] = at(r + 1, c + 1);
+    k.size = n;
+    k.weights = std::move(inner);
+  }
+  return k;
 }
 
 std::vector<std::int32_t> all_pixels(const optics::ImageSampling& s) {

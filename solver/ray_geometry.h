@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -84,6 +85,20 @@ inline void splat_bilinear(float* img, const BilinearTap& t, float value) {
   p[t.step_y] += w10 * value;
   p[t.step_y + t.step_x] += w11 * value;
 }
+
+// The fast model's blur kernel: the footprint of the view's pupil samples on `layer` for its focus,
+// at gaze 0. Sample s lands at tangent offset s (d_layer - focus), splatted bilinearly into a square
+// of layer pixels centred on the anchor; empty outer rings are trimmed (a pinhole gives 1 x 1).
+// Applied as a correlation with zero borders: out(r, c) = sum k(i, j) src(r + i - half, c + j - half).
+struct DiskKernel {
+  int size = 1;                   // odd; size x size, row-major
+  std::vector<float> weights{1.f};
+  int half() const { return size / 2; }
+};
+DiskKernel disk_blur_kernel(const View& view, const optics::Layer& layer);
+// The fast model blurs with kernels of at most this many non-zero weights by direct sparse sums over
+// the layer pixels its warps read; larger ones go to cv::filter2D (a DFT) over the whole layer.
+inline constexpr std::size_t kFastModelMaxDirectTaps = 256;
 
 // All pixel indices of a sampling, 0..W*H-1.
 std::vector<std::int32_t> all_pixels(const optics::ImageSampling& s);
