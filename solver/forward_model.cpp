@@ -378,6 +378,8 @@ class ExactModel final : public ForwardModel {
 //   each row span (vectorized); kernels with many non-zeros go to cv::filter2D (DFT) on the whole
 //   layer instead. The adjoint's splat images are zero outside the same spans, so its correlation
 //   reads only those.
+// - The chief ray's map does not depend on the focus, so the views of one gaze (a "family", one
+//   view per focus) share their warp taps: stored once, loaded once for all of them.
 // - Warp taps are stored as three arrays (index, fx, fy: 12 bytes per tap instead of the 20 of a
 //   BilinearTap; the neighbour steps are the layer's), and a tap that leaves the panel points at a
 //   zero pixel past the end of the blurred image instead of taking a branch.
@@ -439,6 +441,8 @@ class FastModel final : public ForwardModel {
     ScratchLease lease(*this);
     Scratch& sc = lease.get();
     const std::int64_t items = static_cast<std::int64_t>(apply_items_.size());
+    const std::int64_t blocks = (R + kWarpBlock - 1) / kWarpBlock;
+    const std::int64_t warp_items = static_cast<std::int64_t>(families_.size()) * blocks;
 #pragma omp parallel if (rows() > 32768)
     {
       // 1. The blurred layers, only where the warps read them.
@@ -452,22 +456,63 @@ class FastModel final : public ForwardModel {
         else blur_row(src, out, layers_[j], kernels_[static_cast<size_t>(w.target)], w.row,
                       touched_[static_cast<size_t>(w.target)][static_cast<size_t>(w.row)]);
       }
-      // 2. The warps: every view reads its group's blurred layers.
-#pragma omp for schedule(static)
-      for (int v = 0; v < num_views(); ++v) {
-        float* yv = y + view_offset(v);
-        for (std::int64_t j = 0; j < L; ++j) {
-          const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
-          const float* img = sc.blurred[static_cast<size_t>(view_group_[v] * L + j)].data();
-          const std::int64_t base = (static_cast<std::int64_t>(v) * L + j) * R;
-          const std::int32_t* idx = tap_index_.data() + base;
-          const float* fx = tap_fx_.data() + base;
-          const float* fy = tap_fy_.data() + base;
-          const std::int32_t sx = lg.step_x, sy = lg.step_y;
-          if (j == 0) {
-            for (std::int64_t r = 0; r < R; ++r) yv[r] = sample(img, idx[r], sx, sy, fx[r], fy[r]);
-          } else {
-            for (std::int64_t r = 0; r < R; ++r) yv[r] += sample(img, idx[r], sx, sy, fx[r], fy[r]);
+      // 2. The warps, per tap family and block of rows: each tap is loaded once for all the views
+      // that share it (one per focus), and each view reads its group's blurred layers.
+#pragma omp for schedule(dynamic)
+      for (std::int64_t i = 0; i < warp_items; ++i) {
+        const size_t f = static_cast<size_t>(i / blocks);
+        const std::int64_t r0 = (i % blocks) * kWarpBlock, r1 = std::min(R, r0 + kWarpBlock);
+        const std::vector<int>& fam = families_[f];
+        if (L <= kMaxFusedLayers && fam.size() <= kMaxFusedViews) {
+          // Each row's taps are loaded once for every view of the family and every layer.
+          const float* imgs[kMaxFusedViews][kMaxFusedLayers];
+          float* ys[kMaxFusedViews];
+          const std::int32_t* idx[kMaxFusedLayers];
+          const float *fxs[kMaxFusedLayers], *fys[kMaxFusedLayers];
+          std::int32_t sx[kMaxFusedLayers], sy[kMaxFusedLayers];
+          for (std::int64_t j = 0; j < L; ++j) {
+            const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
+            idx[j] = tap_index_.data() + base, fxs[j] = tap_fx_.data() + base, fys[j] = tap_fy_.data() + base;
+            sx[j] = layers_[static_cast<size_t>(j)].step_x, sy[j] = layers_[static_cast<size_t>(j)].step_y;
+          }
+          const size_t nv = fam.size();
+          for (size_t k = 0; k < nv; ++k) {
+            ys[k] = y + view_offset(fam[k]);
+            for (std::int64_t j = 0; j < L; ++j) imgs[k][j] = sc.blurred[static_cast<size_t>(view_group_[fam[k]] * L + j)].data();
+          }
+          // View by view over a block of rows whose taps stay in L1: the layers of a view fused.
+          for (size_t k = 0; k < nv; ++k) {
+            float* yk = ys[k];
+            if (L == 2) {
+              const float *b0 = imgs[k][0], *b1 = imgs[k][1];
+              for (std::int64_t r = r0; r < r1; ++r)
+                yk[r] = sample(b0, idx[0][r], sx[0], sy[0], fxs[0][r], fys[0][r]) + sample(b1, idx[1][r], sx[1], sy[1], fxs[1][r], fys[1][r]);
+            } else {
+              for (std::int64_t r = r0; r < r1; ++r) {
+                // y = 0 + s_0 + s_1 + ...: the first layer assigns.
+                float acc = sample(imgs[k][0], idx[0][r], sx[0], sy[0], fxs[0][r], fys[0][r]);
+                for (std::int64_t j = 1; j < L; ++j) acc += sample(imgs[k][j], idx[j][r], sx[j], sy[j], fxs[j][r], fys[j][r]);
+                yk[r] = acc;
+              }
+            }
+          }
+          continue;
+        }
+        for (int v : fam) {
+          float* yv = y + view_offset(v);
+          for (std::int64_t j = 0; j < L; ++j) {
+            const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
+            const float* img = sc.blurred[static_cast<size_t>(view_group_[v] * L + j)].data();
+            const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
+            const std::int32_t* idx = tap_index_.data() + base;
+            const float* fx = tap_fx_.data() + base;
+            const float* fy = tap_fy_.data() + base;
+            const std::int32_t sx = lg.step_x, sy = lg.step_y;
+            if (j == 0) {
+              for (std::int64_t r = r0; r < r1; ++r) yv[r] = sample(img, idx[r], sx, sy, fx[r], fy[r]);
+            } else {
+              for (std::int64_t r = r0; r < r1; ++r) yv[r] += sample(img, idx[r], sx, sy, fx[r], fy[r]);
+            }
           }
         }
       }
@@ -478,39 +523,74 @@ class FastModel final : public ForwardModel {
     const std::int64_t L = num_layers(), G = static_cast<std::int64_t>(group_views_.size()), R = rows_per_view();
     ScratchLease lease(*this);
     Scratch& sc = lease.get();
-    const std::int64_t targets = G * L;
+    // Splat targets: a layer and a range of focus groups, at least as many targets as threads. Each
+    // image (group, layer) is written by one thread, its views in family order, whatever the split.
+    const bool parallel = rows() > 32768;
+    const std::int64_t threads = parallel ? omp_get_max_threads() : 1;
+    const std::int64_t chunks = std::clamp<std::int64_t>((threads + L - 1) / L, 1, G);
+    const std::int64_t targets = L * chunks;
     const std::int64_t items = static_cast<std::int64_t>(adjoint_items_.size());
-#pragma omp parallel if (rows() > 32768)
+#pragma omp parallel if (parallel)
     {
-      // 1. Splat: views of one group land in one image, so parallel over (group, layer) targets,
-      // each thread walking its target's views in order: no two threads write one image.
+      // 1. Splat.
 #pragma omp for schedule(dynamic)
       for (std::int64_t t = 0; t < targets; ++t) {
-        const size_t j = static_cast<size_t>(t % L);
-        const LayerGeometry& lg = layers_[j];
-        const FastKernel& k = kernels_[static_cast<size_t>(t)];
-        std::vector<float>& img = sc.acc[static_cast<size_t>(t)];
-        if (k.direct) {
-          // Only the touched spans can receive a splat; the correlation reads only those.
-          const auto& spans = touched_[static_cast<size_t>(t)];
-          for (int r = 0; r < lg.height; ++r)
-            if (spans[r].lo <= spans[r].hi)
-              std::fill(img.begin() + r * lg.width + spans[r].lo, img.begin() + r * lg.width + spans[r].hi + 1, 0.f);
-        } else {
-          std::fill(img.begin(), img.end(), 0.f);
+        const std::int64_t j = t / chunks, chunk = t % chunks;
+        const std::int64_t g0 = chunk * G / chunks, g1 = (chunk + 1) * G / chunks;
+        const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
+        for (std::int64_t g = g0; g < g1; ++g) {
+          const size_t img = static_cast<size_t>(g * L + j);
+          std::vector<float>& a = sc.acc[img];
+          if (kernels_[img].direct) {
+            // Only the touched spans can receive a splat; the correlation reads only those.
+            const auto& spans = touched_[img];
+            for (int r = 0; r < lg.height; ++r)
+              if (spans[r].lo <= spans[r].hi)
+                std::fill(a.begin() + r * lg.width + spans[r].lo, a.begin() + r * lg.width + spans[r].hi + 1, 0.f);
+          } else {
+            std::fill(a.begin(), a.end(), 0.f);
+          }
         }
-        float* im = img.data();
         const std::int32_t sx = lg.step_x, sy = lg.step_y;
-        for (int v = 0; v < num_views(); ++v) {
-          if (view_group_[v] != static_cast<int>(t / L)) continue;
-          const float* yv = y + view_offset(v);
-          const std::int64_t base = (static_cast<std::int64_t>(v) * L + static_cast<std::int64_t>(j)) * R;
+        for (size_t f = 0; f < families_.size(); ++f) {
+          const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
           const std::int32_t* idx = tap_index_.data() + base;
           const float* fx = tap_fx_.data() + base;
           const float* fy = tap_fy_.data() + base;
-          for (std::int64_t r = 0; r < R; ++r) splat(im, idx[r], sx, sy, fx[r], fy[r], yv[r]);
+          // The family's views of this target's groups: each row's tap and weights are computed
+          // once for all of them.
+          float* ims[kMaxFusedViews];
+          const float* yvs[kMaxFusedViews];
+          size_t nv = 0;
+          for (int v : families_[f]) {
+            const std::int64_t g = view_group_[v];
+            if (g < g0 || g >= g1) continue;
+            float* im = sc.acc[static_cast<size_t>(g * L + j)].data();
+            const float* yv = y + view_offset(v);
+            if (families_[f].size() > kMaxFusedViews) {
+              for (std::int64_t r = 0; r < R; ++r) splat(im, idx[r], sx, sy, fx[r], fy[r], yv[r]);
+            } else {
+              ims[nv] = im, yvs[nv] = yv, ++nv;
+            }
+          }
+          for (std::int64_t r = 0; nv > 0 && r < R; ++r) {
+            const std::int32_t i = idx[r];
+            const float tx = fx[r], ty = fy[r];
+            const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
+            for (size_t k = 0; k < nv; ++k) {
+              float* p = ims[k] + i;
+              const float value = yvs[k][r];
+              p[0] += w00 * value;
+              p[sx] += w01 * value;
+              p[sy] += w10 * value;
+              p[sy + sx] += w11 * value;
+            }
+          }
         }
-        if (!k.direct) blur_whole(im, sc.corr[static_cast<size_t>(t)].data(), lg, k, true);
+        for (std::int64_t g = g0; g < g1; ++g) {
+          const size_t img = static_cast<size_t>(g * L + j);
+          if (!kernels_[img].direct) blur_whole(sc.acc[img].data(), sc.corr[img].data(), lg, kernels_[img], true);
+        }
       }
       // 2. x_j = sum over groups, in group order, of the splat image correlated with the flipped kernel.
 #pragma omp for schedule(dynamic, 4)
@@ -536,6 +616,11 @@ class FastModel final : public ForwardModel {
   }
 
  private:
+  static constexpr std::int64_t kWarpBlock = 1024;  // rows per unit of warp work (their taps fit in L1)
+  // The fused warp loops hold a family's views and a view's layers in small arrays.
+  static constexpr size_t kMaxFusedViews = 16;
+  static constexpr std::int64_t kMaxFusedLayers = 4;
+
   struct LayerGeometry {
     int width = 0, height = 0;
     std::int32_t step_x = 0, step_y = 0;  // the bilinear neighbours (0 for one-pixel-wide/high layers)
@@ -602,19 +687,39 @@ class FastModel final : public ForwardModel {
     return k;
   }
 
-  // The chief ray of each view onto each layer, for every kept row.
+  // The chief ray of each view onto each layer, for every kept row. Its map depends on the view's
+  // pupil and rotation only, not on the focus (the centre sample's offset f s is zero): views of one
+  // gaze share their taps, a "family".
   void build_taps() {
     const size_t L = layers_.size();
     const std::int64_t R = rows_per_view();
-    const size_t n = static_cast<size_t>(R) * num_views() * L;
+    std::vector<std::vector<PlaneMap>> family_maps;
+    auto same = [](const PlaneMap& a, const PlaneMap& b) {
+      return a.in_front == b.in_front && std::equal(a.a, a.a + 3, b.a) && std::equal(a.b, a.b + 3, b.b) &&
+             std::equal(a.c, a.c + 3, b.c);
+    };
+    for (int v = 0; v < num_views(); ++v) {
+      std::vector<PlaneMap> maps;
+      for (size_t j = 0; j < L; ++j)
+        maps.push_back(detail::make_plane_map(setup_.views[v], {0, 0}, setup_.retina, setup_.stack.layers[j].depth_d,
+                                              setup_.stack.layers[j].sampling));
+      size_t f = 0;
+      while (f < family_maps.size() && !std::equal(maps.begin(), maps.end(), family_maps[f].begin(), same)) ++f;
+      if (f == family_maps.size()) {
+        family_maps.push_back(maps);
+        families_.emplace_back();
+      }
+      families_[f].push_back(v);
+    }
+    const size_t n = static_cast<size_t>(R) * families_.size() * L;
     tap_index_.resize(n);
     tap_fx_.resize(n);
     tap_fy_.resize(n);
-    for (int v = 0; v < num_views(); ++v) {
+    for (size_t f = 0; f < families_.size(); ++f) {
       for (size_t j = 0; j < L; ++j) {
         const auto& ls = setup_.stack.layers[j].sampling;
-        const PlaneMap pm = detail::make_plane_map(setup_.views[v], {0, 0}, setup_.retina, setup_.stack.layers[j].depth_d, ls);
-        const size_t base = (static_cast<size_t>(v) * L + j) * static_cast<size_t>(R);
+        const PlaneMap& pm = family_maps[f][j];
+        const size_t base = (f * L + j) * static_cast<size_t>(R);
         const std::int32_t zero = layers_[j].zero_index;
 #pragma omp parallel for if (R > 32768)
         for (std::int64_t r = 0; r < R; ++r) {
@@ -637,26 +742,30 @@ class FastModel final : public ForwardModel {
     const size_t L = layers_.size(), G = group_views_.size();
     const std::int64_t R = rows_per_view();
     touched_.assign(G * L, {});
-    for (size_t t = 0; t < G * L; ++t) {
-      const LayerGeometry& lg = layers_[t % L];
-      std::vector<RowSpan>& sp = touched_[t];
-      sp.assign(static_cast<size_t>(lg.height), RowSpan{});
-      auto touch = [&](int r, int c) {
-        RowSpan& s = sp[static_cast<size_t>(r)];
-        if (s.lo > s.hi) s.lo = s.hi = c;
-        else s.lo = std::min(s.lo, c), s.hi = std::max(s.hi, c);
-      };
-      for (int v = 0; v < num_views(); ++v) {
-        if (static_cast<size_t>(view_group_[v]) != t / L) continue;
-        const std::int32_t* idx = tap_index_.data() + (static_cast<size_t>(v) * L + t % L) * static_cast<size_t>(R);
-        for (std::int64_t r = 0; r < R; ++r) {
-          if (idx[r] == lg.zero_index) continue;
-          const int row = idx[r] / lg.width, col = idx[r] % lg.width;
-          const int row2 = row + (lg.step_y ? 1 : 0), col2 = col + (lg.step_x ? 1 : 0);
-          touch(row, col), touch(row, col2), touch(row2, col), touch(row2, col2);
+    for (size_t t = 0; t < G * L; ++t) touched_[t].assign(static_cast<size_t>(layers_[t % L].height), RowSpan{});
+    for (size_t f = 0; f < families_.size(); ++f)
+      for (size_t j = 0; j < L; ++j) {
+        const LayerGeometry& lg = layers_[j];
+        const std::int32_t* idx = tap_index_.data() + (f * L + j) * static_cast<size_t>(R);
+        std::vector<char> seen(G, 0);
+        for (int v : families_[f]) {
+          const size_t g = static_cast<size_t>(view_group_[v]);
+          if (seen[g]) continue;
+          seen[g] = 1;
+          std::vector<RowSpan>& sp = touched_[g * L + j];
+          auto touch = [&](int r, int c) {
+            RowSpan& s = sp[static_cast<size_t>(r)];
+            if (s.lo > s.hi) s.lo = s.hi = c;
+            else s.lo = std::min(s.lo, c), s.hi = std::max(s.hi, c);
+          };
+          for (std::int64_t r = 0; r < R; ++r) {
+            if (idx[r] == lg.zero_index) continue;
+            const int row = idx[r] / lg.width, col = idx[r] % lg.width;
+            const int row2 = row + (lg.step_y ? 1 : 0), col2 = col + (lg.step_x ? 1 : 0);
+            touch(row, col), touch(row, col2), touch(row2, col), touch(row2, col2);
+          }
         }
       }
-    }
     // Work lists. Whole-layer filter2D items first, so the dynamic schedule spreads the rows after them.
     apply_items_.clear();
     for (size_t t = 0; t < G * L; ++t)
@@ -747,7 +856,8 @@ class FastModel final : public ForwardModel {
   std::vector<int> group_views_;      // a representative view of each group
   std::vector<LayerGeometry> layers_;
   std::vector<FastKernel> kernels_;   // [group * L + layer]
-  // Warp taps, [(view * L + layer) * rows_per_view + row]: top-left pixel (or the layer's zero
+  std::vector<std::vector<int>> families_;  // views sharing their chief-ray taps (one gaze, any focus)
+  // Warp taps, [(family * L + layer) * rows_per_view + row]: top-left pixel (or the layer's zero
   // pixel), and the weights of the right and lower neighbours.
   std::vector<std::int32_t> tap_index_;
   std::vector<float> tap_fx_, tap_fy_;
