@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <memory>
 #include <mutex>
 
@@ -367,6 +368,17 @@ class ExactModel final : public ForwardModel {
   bool precomputed_ = false;
 };
 
+// Eight floats in a register (GCC/Clang vector extension: AVX under the default x86-64-v3, two SSE
+// halves otherwise), for the blur's inner loop.
+typedef float Vec8 __attribute__((vector_size(32)));
+inline Vec8 load8(const float* p) {
+  Vec8 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void store8(float* p, Vec8 v) { std::memcpy(p, &v, sizeof v); }
+inline Vec8 broadcast8(float w) { return Vec8{} + w; }
+
 // The fast model: B_{j,g} = K_{j,g} * x_j (a disk blur, the pupil samples' footprint at gaze 0,
 // per layer and focus group), then per view and layer a bilinear warp of B along the chief ray
 // (pupil centre sample; exact for that ray). Adjoint: splat, then correlate with the flipped kernel.
@@ -432,6 +444,7 @@ class FastModel final : public ForwardModel {
     std::uint64_t b = tap_index_.capacity() * 4 + tap_fx_.capacity() * 4 + tap_fy_.capacity() * 4;
     for (const auto& k : kernels_) b += k.dense.total() * 4 + k.taps.capacity() * sizeof(KernelTap);
     for (const auto& s : touched_) b += s.capacity() * sizeof(RowSpan);
+    for (const auto& s : adjoint_out_) b += s.capacity() * sizeof(RowSpan);
     // One scratch set (blurred layers and splat images per focus group).
     return b + static_cast<std::uint64_t>(group_views_.size()) * cols() * 4 * 2;
   }
@@ -453,8 +466,9 @@ class FastModel final : public ForwardModel {
         const float* src = x + layer_offset(static_cast<int>(j));
         float* out = sc.blurred[static_cast<size_t>(w.target)].data();
         if (w.row < 0) blur_whole(src, out, layers_[j], kernels_[static_cast<size_t>(w.target)], false);
-        else blur_row(src, out, layers_[j], kernels_[static_cast<size_t>(w.target)], w.row,
-                      touched_[static_cast<size_t>(w.target)][static_cast<size_t>(w.row)]);
+        else correlate_span(src, layers_[j], kernels_[static_cast<size_t>(w.target)].taps, w.row,
+                            touched_[static_cast<size_t>(w.target)][static_cast<size_t>(w.row)],
+                            out + static_cast<std::int64_t>(w.row) * layers_[j].width, false);
       }
       // 2. The warps, per tap family and block of rows: each tap is loaded once for all the views
       // that share it (one per focus), and each view reads its group's blurred layers.
@@ -604,7 +618,8 @@ class FastModel final : public ForwardModel {
           const size_t t = static_cast<size_t>(g * L) + j;
           const FastKernel& k = kernels_[t];
           if (k.direct) {
-            correlate_row_adjoint(sc.acc[t].data(), xr, lg, k, w.row, touched_[t]);
+            const RowSpan span = adjoint_out_[t][static_cast<size_t>(w.row)];
+            if (span.lo <= span.hi) correlate_span(sc.acc[t].data(), lg, k.flipped, w.row, span, xr, true);
           } else {
             const float* c = sc.corr[t].data() + static_cast<std::int64_t>(w.row) * lg.width;
 #pragma omp simd
@@ -633,7 +648,8 @@ class FastModel final : public ForwardModel {
   };
   struct FastKernel {
     cv::Mat dense;                // the kernel, for cv::filter2D
-    std::vector<KernelTap> taps;  // its non-zero weights, row-major (the order filter2D adds them)
+    std::vector<KernelTap> taps;     // its non-zero weights, row-major
+    std::vector<KernelTap> flipped;  // the same, point-reflected: the adjoint's correlation
     bool direct = true;           // direct sparse accumulation on the touched spans, else filter2D
   };
   struct RowSpan {
@@ -681,7 +697,7 @@ class FastModel final : public ForwardModel {
     for (int r = 0; r < dk.size; ++r)
       for (int c = 0; c < dk.size; ++c) {
         const float w = dk.weights[static_cast<size_t>(r) * dk.size + c];
-        if (w != 0.f) k.taps.push_back({r - h, c - h, w});
+        if (w != 0.f) k.taps.push_back({r - h, c - h, w}), k.flipped.push_back({h - r, h - c, w});
       }
     k.direct = k.taps.size() <= detail::kFastModelMaxDirectTaps;
     return k;
@@ -766,6 +782,28 @@ class FastModel final : public ForwardModel {
           }
         }
       }
+    // Where the adjoint's correlation out(r, c) = sum_k w acc(r + dr', c + dc') (flipped offsets) can
+    // be non-zero: acc is zero outside the touched spans, so within their hull shifted by each offset.
+    adjoint_out_.assign(G * L, {});
+    for (size_t t = 0; t < G * L; ++t) {
+      const LayerGeometry& lg = layers_[t % L];
+      const std::vector<RowSpan>& sp = touched_[t];
+      std::vector<RowSpan>& out = adjoint_out_[t];
+      out.assign(static_cast<size_t>(lg.height), RowSpan{});
+      if (!kernels_[t].direct) continue;
+      for (int r = 0; r < lg.height; ++r) {
+        RowSpan& o = out[static_cast<size_t>(r)];
+        for (const KernelTap& kt : kernels_[t].flipped) {
+          const int sr = r + kt.dr;
+          if (sr < 0 || sr >= lg.height) continue;
+          const RowSpan s = sp[static_cast<size_t>(sr)];
+          const int lo = std::max(0, s.lo - kt.dc), hi = std::min(lg.width - 1, s.hi - kt.dc);
+          if (s.lo > s.hi || lo > hi) continue;
+          if (o.lo > o.hi) o.lo = lo, o.hi = hi;
+          else o.lo = std::min(o.lo, lo), o.hi = std::max(o.hi, hi);
+        }
+      }
+    }
     // Work lists. Whole-layer filter2D items first, so the dynamic schedule spreads the rows after them.
     apply_items_.clear();
     for (size_t t = 0; t < G * L; ++t)
@@ -810,37 +848,60 @@ class FastModel final : public ForwardModel {
     p[sy + sx] += w11 * value;
   }
 
-  // Row `row` of the blur of src over one column span: out(r, c) = sum_k w src(r + dr, c + dc),
-  // zero beyond the layer's border.
-  static void blur_row(const float* src, float* out, const LayerGeometry& lg, const FastKernel& k, int row, RowSpan span) {
-    float* o = out + static_cast<std::int64_t>(row) * lg.width;
-    std::fill(o + span.lo, o + span.hi + 1, 0.f);
-    for (const KernelTap& kt : k.taps) {
+  // One row of a correlation over one column span: out(c) (=, or += when `accumulate`)
+  // sum_k w_k src(row + dr_k, c + dc_k) for c in the span, src zero beyond the layer's border. Each
+  // output pixel sums the taps in list order, whichever branch computes it (so the bits do not
+  // depend on where a span starts); the interior takes 32 columns at a time in registers.
+  static void correlate_span(const float* src, const LayerGeometry& lg, const std::vector<KernelTap>& taps, int row,
+                             RowSpan span, float* out, bool accumulate) {
+    const int W = lg.width;
+    // The taps whose source row exists, with that row; and how far they reach sideways.
+    const float* ptr[detail::kFastModelMaxDirectTaps];
+    float wt[detail::kFastModelMaxDirectTaps];
+    int dcs[detail::kFastModelMaxDirectTaps];
+    int n = 0, reach_left = 0, reach_right = 0;
+    for (const KernelTap& kt : taps) {
       const int sr = row + kt.dr;
       if (sr < 0 || sr >= lg.height) continue;
-      const int lo = std::max(span.lo, -kt.dc), hi = std::min(span.hi, lg.width - 1 - kt.dc);
-      const float* s = src + static_cast<std::int64_t>(sr) * lg.width + kt.dc;
-      const float w = kt.w;
-#pragma omp simd
-      for (int c = lo; c <= hi; ++c) o[c] += w * s[c];
+      ptr[n] = src + static_cast<std::int64_t>(sr) * W;
+      wt[n] = kt.w;
+      dcs[n] = kt.dc;
+      reach_left = std::max(reach_left, -kt.dc), reach_right = std::max(reach_right, kt.dc);
+      ++n;
     }
-  }
-
-  // Row `row` of the correlation of the splat image with the flipped kernel, added to xr:
-  // xr(c) += sum_k w acc(row - dr, c - dc), reading only the touched spans (acc is zero elsewhere).
-  static void correlate_row_adjoint(const float* acc, float* xr, const LayerGeometry& lg, const FastKernel& k, int row,
-                                    const std::vector<RowSpan>& touched) {
-    for (const KernelTap& kt : k.taps) {
-      const int sr = row - kt.dr;
-      if (sr < 0 || sr >= lg.height) continue;
-      const RowSpan s = touched[static_cast<size_t>(sr)];
-      if (s.lo > s.hi) continue;
-      const int lo = std::max(0, s.lo + kt.dc), hi = std::min(lg.width - 1, s.hi + kt.dc);
-      const float* a = acc + static_cast<std::int64_t>(sr) * lg.width - kt.dc;
-      const float w = kt.w;
-#pragma omp simd
-      for (int c = lo; c <= hi; ++c) xr[c] += w * a[c];
+    auto store = [&](int c, float v) { out[c] = accumulate ? out[c] + v : v; };
+    // Columns near the border: tap by tap, skipping those that read beyond it.
+    auto edge_column = [&](int c) {
+      float acc = 0.f;
+      for (int k = 0; k < n; ++k)
+        if (c + dcs[k] >= 0 && c + dcs[k] < W) acc += wt[k] * ptr[k][c + dcs[k]];
+      store(c, acc);
+    };
+    const int inner_lo = std::max(span.lo, reach_left), inner_hi = std::min(span.hi, W - 1 - reach_right);
+    int c = span.lo;
+    for (; c <= span.hi && c < inner_lo; ++c) edge_column(c);
+    for (; c + 32 <= inner_hi + 1; c += 32) {
+      Vec8 a0{}, a1{}, a2{}, a3{};
+      for (int k = 0; k < n; ++k) {
+        const Vec8 w = broadcast8(wt[k]);
+        const float* p = ptr[k] + c + dcs[k];
+        a0 += w * load8(p), a1 += w * load8(p + 8), a2 += w * load8(p + 16), a3 += w * load8(p + 24);
+      }
+      if (accumulate) a0 += load8(out + c), a1 += load8(out + c + 8), a2 += load8(out + c + 16), a3 += load8(out + c + 24);
+      store8(out + c, a0), store8(out + c + 8, a1), store8(out + c + 16, a2), store8(out + c + 24, a3);
     }
+    for (; c + 8 <= inner_hi + 1; c += 8) {
+      Vec8 a{};
+      for (int k = 0; k < n; ++k) a += broadcast8(wt[k]) * load8(ptr[k] + c + dcs[k]);
+      if (accumulate) a += load8(out + c);
+      store8(out + c, a);
+    }
+    for (; c <= inner_hi; ++c) {
+      float acc = 0.f;
+      for (int k = 0; k < n; ++k) acc += wt[k] * ptr[k][c + dcs[k]];
+      store(c, acc);
+    }
+    for (; c <= span.hi; ++c) edge_column(c);
   }
 
   // The whole layer through cv::filter2D (large kernels: OpenCV takes a DFT), zero borders.
@@ -861,7 +922,8 @@ class FastModel final : public ForwardModel {
   // pixel), and the weights of the right and lower neighbours.
   std::vector<std::int32_t> tap_index_;
   std::vector<float> tap_fx_, tap_fy_;
-  std::vector<std::vector<RowSpan>> touched_;      // [group * L + layer][layer row]
+  std::vector<std::vector<RowSpan>> touched_;      // [group * L + layer][layer row]: pixels the warps read
+  std::vector<std::vector<RowSpan>> adjoint_out_;  // [group * L + layer][layer row]: where P^T can be non-zero
   std::vector<WorkItem> apply_items_, adjoint_items_;
   mutable std::mutex pool_mutex_;
   mutable std::vector<std::unique_ptr<Scratch>> pool_;
