@@ -155,5 +155,51 @@ BENCHMARK(BM_RealtimeSolve)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseR
 BENCHMARK(BM_Apply)->ArgsProduct({{2, 1}, {0, 1}})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Adjoint)->ArgsProduct({{2, 1}, {0, 1}})->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// The fast model's products at the size of `fro bench --case realtime` (the paper's system 2,
+// layers 700x350 at 1.0/0.4 D, retina 700x350, focal depths 0.4-1.0 D in 5 steps x 7 gazes, 11x11
+// pupil samples, step weights): what SART calls 11 times per channel and frame.
+struct RealtimeProducts {
+  std::unique_ptr<ForwardModel> fast;
+  std::vector<float> x, y;
+};
+RealtimeProducts& realtime_products() {
+  static RealtimeProducts p = [] {
+    ProblemSpec s;
+    s.stack = optics::LayerStack::paper_system2();
+    s.retina = {700, 350, 38, 19};
+    s.focal_depths_d = {0.4, 0.55, 0.7, 0.85, 1.0};
+    s.weights = WeightKind::kStep;
+    auto fast = make_forward_model(ModelKind::kFast, setup_for(s));
+    if (!fast.ok()) {
+      std::fprintf(stderr, "bench_solver: %s\n", fast.status().to_string().c_str());
+      std::abort();
+    }
+    RealtimeProducts r;
+    r.fast = std::move(*fast);
+    std::mt19937 rng(9);
+    std::uniform_real_distribution<float> u(0, 1);
+    r.x.resize(r.fast->cols());
+    r.y.resize(r.fast->rows());
+    for (auto& v : r.x) v = u(rng);
+    for (auto& v : r.y) v = u(rng);
+    return r;
+  }();
+  return p;
+}
+
+// arg: 0 apply, 1 adjoint
+void BM_RealtimeFastProduct(benchmark::State& state) {
+  RealtimeProducts& p = realtime_products();
+  std::vector<float> out(state.range(0) ? p.x.size() : p.y.size());
+  for (auto _ : state) {
+    if (state.range(0)) p.fast->adjoint(p.y.data(), out.data());
+    else p.fast->apply(p.x.data(), out.data());
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.counters["rows"] = static_cast<double>(p.fast->rows());
+  state.counters["model_mb"] = static_cast<double>(p.fast->memory_bytes()) / (1 << 20);
+}
+BENCHMARK(BM_RealtimeFastProduct)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 }  // namespace
 }  // namespace fro::solver

@@ -2,6 +2,10 @@
 
 #include <omp.h>
 
+#ifdef __AVX2__
+#include <immintrin.h>
+#endif
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -499,7 +503,13 @@ class FastModel final : public ForwardModel {
             float* yk = ys[k];
             if (L == 2) {
               const float *b0 = imgs[k][0], *b1 = imgs[k][1];
-              for (std::int64_t r = r0; r < r1; ++r)
+              std::int64_t r = r0;
+#ifdef __AVX2__
+              for (; r + 8 <= r1; r += 8)
+                store8(yk + r, sample8(b0, idx[0] + r, sx[0], sy[0], fxs[0] + r, fys[0] + r) +
+                                   sample8(b1, idx[1] + r, sx[1], sy[1], fxs[1] + r, fys[1] + r));
+#endif
+              for (; r < r1; ++r)
                 yk[r] = sample(b0, idx[0][r], sx[0], sy[0], fxs[0][r], fys[0][r]) + sample(b1, idx[1][r], sx[1], sy[1], fxs[1][r], fys[1][r]);
             } else {
               for (std::int64_t r = r0; r < r1; ++r) {
@@ -839,6 +849,25 @@ class FastModel final : public ForwardModel {
     const float bot = p[sy] + fx * (p[sy + sx] - p[sy]);
     return top + fy * (bot - top);
   }
+#ifdef __AVX2__
+  // sample() for 8 consecutive taps, with the same operations (fused multiply-adds) lane by lane.
+  static Vec8 sample8(const float* img, const std::int32_t* index, std::int32_t sx, std::int32_t sy, const float* fx,
+                      const float* fy) {
+    __m256i i0;
+    std::memcpy(&i0, index, sizeof i0);
+    const __m256 p00 = _mm256_i32gather_ps(img, i0, 4);
+    const __m256 p01 = _mm256_i32gather_ps(img, _mm256_add_epi32(i0, _mm256_set1_epi32(sx)), 4);
+    const __m256 p10 = _mm256_i32gather_ps(img, _mm256_add_epi32(i0, _mm256_set1_epi32(sy)), 4);
+    const __m256 p11 = _mm256_i32gather_ps(img, _mm256_add_epi32(i0, _mm256_set1_epi32(sy + sx)), 4);
+    const __m256 vx = _mm256_loadu_ps(fx), vy = _mm256_loadu_ps(fy);
+    const __m256 top = _mm256_fmadd_ps(vx, _mm256_sub_ps(p01, p00), p00);
+    const __m256 bot = _mm256_fmadd_ps(vx, _mm256_sub_ps(p11, p10), p10);
+    const __m256 out = _mm256_fmadd_ps(vy, _mm256_sub_ps(bot, top), top);
+    Vec8 v;
+    std::memcpy(&v, &out, sizeof v);
+    return v;
+  }
+#endif
   static void splat(float* img, std::int32_t index, std::int32_t sx, std::int32_t sy, float fx, float fy, float value) {
     float* p = img + index;
     const float w00 = (1 - fx) * (1 - fy), w01 = fx * (1 - fy), w10 = (1 - fx) * fy, w11 = fx * fy;
