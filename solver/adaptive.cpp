@@ -132,6 +132,13 @@ nlohmann::json AdaptivePlan::to_json() const {
           {"notes", notes}};
 }
 
+AdaptiveOptions auto_adaptive_options() {
+  AdaptiveOptions o;
+  o.select_focal_depths = false;
+  o.min_covered_for_scene_choices = 0.5;
+  return o;
+}
+
 Result<AdaptivePlan> plan_adaptive(const Scene& scene, const ProblemSpec& spec, const SolveOptions& options,
                                    const AdaptiveOptions& requested) {
   FRO_RETURN_IF_ERROR(validate(scene));

@@ -54,6 +54,14 @@ struct AdaptiveOptions {
 };
 Status validate(const AdaptiveOptions& o);
 
+// `fro solve --adaptive auto` (the default): the choices measured to lose 0.1 dB or less of
+// worst-gaze F_PSNR on every scene tried: pupil samples from the blur radius, empty views, one
+// channel for grey, and min_covered_for_scene_choices = 0.5. Not the focal-depth choice: fitting
+// only the focal depths where the scene has content lost 1.37 dB on an object on black and, on the
+// paper's Fig. 4 case (layers 1.2 D apart), 6 dB in the fovea together with the fewer pupil
+// samples the one kept focus then needs (docs/PERFORMANCE.md, "Adaptive").
+AdaptiveOptions auto_adaptive_options();
+
 // The visible scene seen from the resting pupil: fraction of the field's directions whose front-most
 // content lies at each plane depth (alpha composited front to back; what shows through is counted
 // behind). Depths ascending; fractions sum to the covered part of the field (<= 1).

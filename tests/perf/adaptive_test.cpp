@@ -114,6 +114,24 @@ TEST(Adaptive, ASceneUnderTheCoverageThresholdKeepsFocalDepthsAndSampling) {
   EXPECT_EQ(validate(o).code(), ErrorCode::kInvalidArgument);
 }
 
+// fro solve's default: every focal depth stays (fitting only the content's depth lost up to 6 dB,
+// docs/PERFORMANCE.md), the other choices still apply.
+TEST(Adaptive, AutoKeepsEveryFocalDepthAndStillChoosesTheSampling) {
+  const AdaptiveOptions o = auto_adaptive_options();
+  auto plan = plan_adaptive(baseline::single_plane(small(), 0.7), paper_spec(), SolveOptions{}, o);
+  ASSERT_TRUE(plan.ok()) << plan.status().to_string();
+  EXPECT_EQ(plan->focal_depths_d, plan->candidate_focal_d);
+  EXPECT_EQ(plan->focal_depths_d.size(), paper_spec().focal_depths_d.size());
+  EXPECT_LT(plan->pupil_samples, paper_spec().pupil_samples);
+  EXPECT_EQ(plan->channels, 3);
+  // The same options with the focal choice switched on drop the empty focal depths.
+  AdaptiveOptions on = o;
+  on.select_focal_depths = true;
+  auto chosen = plan_adaptive(baseline::single_plane(small(), 0.7), paper_spec(), SolveOptions{}, on);
+  ASSERT_TRUE(chosen.ok());
+  EXPECT_EQ(chosen->focal_depths_d.size(), 1u);
+}
+
 TEST(Adaptive, GreySceneIsOneChannel) {
   SceneGeometry g = small();
   g.grey = true;

@@ -252,10 +252,8 @@ class BenchCommand final : public cli::Command {
     solver::AdaptiveOptions ao;
     ao.select_focal_depths = ao.select_pupil_samples = ao.skip_empty_views = false;
     for (const std::string& c : choices) {
-      if (c == "auto") {  // fro solve's default
-        ao.select_focal_depths = ao.select_pupil_samples = ao.skip_empty_views = true;
-        ao.min_covered_for_scene_choices = 0.5;
-      } else if (c == "focal") ao.select_focal_depths = true;
+      if (c == "auto") ao = solver::auto_adaptive_options();  // fro solve's default
+      else if (c == "focal") ao.select_focal_depths = true;
       else if (c == "samples") ao.select_pupil_samples = true;
       else if (c == "views") ao.skip_empty_views = true;
       else return InvalidArgument("--adaptive-choices: expected auto, focal, samples or views, got '" + c + "'");

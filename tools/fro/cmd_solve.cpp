@@ -46,9 +46,9 @@ class SolveCommand final : public cli::Command {
              "realtime | balanced | reference: a point on the measured speed/quality front (docs/PERFORMANCE.md); "
              "the flags below override it");
     o.option("--adaptive", &adaptive_,
-             "auto | on | off: derive the problem from the scene (focal depths, pupil samples, empty views; "
-             "docs/PERFORMANCE.md). auto (default): on, but a scene covering less than half the field keeps "
-             "every focal depth and view");
+             "auto | on | off: derive the problem from the scene (docs/PERFORMANCE.md). on: focal depths, pupil "
+             "samples, empty views; auto (default): every focal depth, and the full pupil sampling for a scene "
+             "covering less than half the field");
     o.option("--method", &method_, "fro | ro | lfs | blend");
     o.option("--weights", &weights_, "uniform | step | acuity (default step)");
     o.option("--model", &model_, "exact | fast (default exact)");
@@ -146,8 +146,7 @@ class SolveCommand final : public cli::Command {
     solver::ProblemSpec solved = spec;
     std::optional<solver::AdaptivePlan> plan;
     if (adaptive_ != "off") {
-      solver::AdaptiveOptions ao;
-      if (adaptive_ == "auto") ao.min_covered_for_scene_choices = 0.5;
+      const solver::AdaptiveOptions ao = adaptive_ == "auto" ? solver::auto_adaptive_options() : solver::AdaptiveOptions{};
       FRO_ASSIGN_OR_RETURN(solver::AdaptivePlan p, solver::plan_adaptive(scene, spec, opt, ao));
       solved = p.spec;
       plan = std::move(p);
