@@ -365,11 +365,6 @@ double ordered_sum(std::int64_t n, Term&& term) {
   return total;
 }
 
-double weighted_rms(const std::vector<float>& r, const std::vector<float>& w, double wt) {
-  const double acc = ordered_sum(static_cast<std::int64_t>(r.size()),
-                                 [&](std::int64_t i) { return static_cast<double>(w[i]) * r[i] * r[i]; });
-  return std::sqrt(acc / wt);
-}
 
 }  // namespace
 
@@ -445,7 +440,9 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   sum.setup_s = im.setup_s + (now_s() - t0);
   const double t_iter = now_s();
 
-  std::vector<float> x(static_cast<size_t>(cols)), px(static_cast<size_t>(rows)), res(static_cast<size_t>(rows)),
+  // res holds P z, then in place the scaled residual SART's adjoint takes: one pass over the rows
+  // per iteration instead of three (the rows outnumber the layer pixels 7 to 1 in the offline case).
+  std::vector<float> x(static_cast<size_t>(cols)), res(static_cast<size_t>(rows)),
       grad(static_cast<size_t>(cols)), prev, extr;
   const float lambda = static_cast<float>(o.relaxation);
   const auto& wr = im.row_weights;
@@ -465,17 +462,19 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     detail::pack_channel(layers, c, spec.stack, x.data());
     if (mu > 0) x0 = x;
     const float* b = targets.data() + static_cast<size_t>(c) * rows;
-    // residual(z): res = b - P z, returns the weighted RMS.
+    // residual(z): res = W M (b - P z), SART's scaled residual; returns the weighted RMS of b - P z
+    // (summed in fixed chunks: the same bits for any thread count).
     auto residual = [&](const std::vector<float>& z) {
-      P.apply(z.data(), px.data());
-#pragma omp parallel for if (rows > 32768)
-      for (std::int64_t i = 0; i < rows; ++i) res[i] = b[i] - px[i];
-      return weighted_rms(res, wr, im.weight_total);
+      P.apply(z.data(), res.data());
+      const double acc = ordered_sum(rows, [&](std::int64_t i) {
+        const float r = b[i] - res[i];
+        res[i] = r * (wr[i] * irs[i]);
+        return static_cast<double>(wr[i]) * r * r;
+      });
+      return std::sqrt(acc / im.weight_total);
     };
-    // grad = D (P^T W M res + mu (x0 - z)): SART's correction direction at z (mu = 0: no prior).
+    // grad = D (P^T res + mu (x0 - z)): SART's correction direction at z (mu = 0: no prior).
     auto correction = [&](const std::vector<float>& z) {
-#pragma omp parallel for if (rows > 32768)
-      for (std::int64_t i = 0; i < rows; ++i) res[i] *= wr[i] * irs[i];
       P.adjoint(res.data(), grad.data());
       if (mu > 0) {
 #pragma omp parallel for if (cols > 32768)
