@@ -372,8 +372,9 @@ class ExactModel final : public ForwardModel {
   bool precomputed_ = false;
 };
 
-// Eight floats in a register (GCC/Clang vector extension: AVX under the default x86-64-v3, two SSE
-// halves otherwise), for the blur's inner loop.
+#ifdef __AVX__
+// Eight floats in a register (GCC/Clang vector extension), for the blur's and the warp's inner
+// loops; without AVX (not the default target) the scalar loops compute the same sums.
 typedef float Vec8 __attribute__((vector_size(32)));
 inline Vec8 load8(const float* p) {
   Vec8 v;
@@ -382,6 +383,7 @@ inline Vec8 load8(const float* p) {
 }
 inline void store8(float* p, Vec8 v) { std::memcpy(p, &v, sizeof v); }
 inline Vec8 broadcast8(float w) { return Vec8{} + w; }
+#endif
 
 // The fast model: B_{j,g} = K_{j,g} * x_j (a disk blur, the pupil samples' footprint at gaze 0,
 // per layer and focus group), then per view and layer a bilinear warp of B along the chief ray
@@ -909,6 +911,7 @@ class FastModel final : public ForwardModel {
     const int inner_lo = std::max(span.lo, reach_left), inner_hi = std::min(span.hi, W - 1 - reach_right);
     int c = span.lo;
     for (; c <= span.hi && c < inner_lo; ++c) edge_column(c);
+#ifdef __AVX__
     for (; c + 32 <= inner_hi + 1; c += 32) {
       Vec8 a0{}, a1{}, a2{}, a3{};
       for (int k = 0; k < n; ++k) {
@@ -925,6 +928,7 @@ class FastModel final : public ForwardModel {
       if (accumulate) a += load8(out + c);
       store8(out + c, a);
     }
+#endif
     for (; c <= inner_hi; ++c) {
       float acc = 0.f;
       for (int k = 0; k < n; ++k) acc += wt[k] * ptr[k][c + dcs[k]];
