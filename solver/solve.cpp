@@ -283,8 +283,9 @@ struct Solver::Impl {
   std::unique_ptr<ForwardModel> model;
   std::vector<float> row_weights;   // per row of y (views x kept rows)
   std::vector<float> inv_row_sums;  // 1 / (P 1), 0 where the row sees nothing
-  std::vector<float> inv_col_sums;  // 1 / (P^T w), 0 where no weighted row sees the pixel
-  std::vector<float> col_sums;      // P^T w
+  // SART's step per layer pixel: 1 / (P^T w), 0 where no weighted row sees the pixel; with a prior
+  // mu, 1 / (P^T w + mu).
+  std::vector<float> col_steps;
   double weight_total = 0;
   MemoryEstimate memory;
   double setup_s = 0;
@@ -335,10 +336,11 @@ Result<std::unique_ptr<Solver>> Solver::create(const ProblemSpec& spec, const So
     std::vector<float> rs = im.model->row_sums();
     std::vector<float> cs = im.model->column_sums(im.row_weights.data());
     im.inv_row_sums.resize(rs.size());
-    im.inv_col_sums.resize(cs.size());
+    im.col_steps.resize(cs.size());
     for (size_t i = 0; i < rs.size(); ++i) im.inv_row_sums[i] = rs[i] > 1e-12f ? 1.f / rs[i] : 0.f;
-    for (size_t i = 0; i < cs.size(); ++i) im.inv_col_sums[i] = cs[i] > 1e-12f ? 1.f / cs[i] : 0.f;
-    im.col_sums = std::move(cs);
+    const float mu = static_cast<float>(options.prior_weight);
+    for (size_t i = 0; i < cs.size(); ++i)
+      im.col_steps[i] = mu > 0 ? 1.f / (cs[i] + mu) : (cs[i] > 1e-12f ? 1.f / cs[i] : 0.f);
   }
   im.setup_s = now_s() - t0;
   return s;
@@ -364,7 +366,6 @@ double ordered_sum(std::int64_t n, Term&& term) {
   for (double p : partial) total += p;
   return total;
 }
-
 
 }  // namespace
 
@@ -447,14 +448,9 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   const float lambda = static_cast<float>(o.relaxation);
   const auto& wr = im.row_weights;
   const auto& irs = im.inv_row_sums;
-  // With a prior, the per-pixel step is 1 / (c + mu) and the correction gains mu (l0 - l).
+  const auto& ics = im.col_steps;
+  // With a prior the correction gains mu (l0 - l), l0 the start of the channel.
   const float mu = static_cast<float>(o.prior_weight);
-  std::vector<float> prior_inv;
-  if (mu > 0) {
-    prior_inv.resize(static_cast<size_t>(cols));
-    for (std::int64_t i = 0; i < cols; ++i) prior_inv[i] = 1.f / (im.col_sums[i] + mu);
-  }
-  const auto& ics = mu > 0 ? prior_inv : im.inv_col_sums;
   std::vector<float> x0;
   int iterations_run = 0;
   Termination termination = Termination::kIterationLimit;
