@@ -392,15 +392,16 @@ inline Vec8 broadcast8(float w) { return Vec8{} + w; }
 // Where the time goes and why it is laid out so (docs/PERFORMANCE.md, "Fast model kernels"):
 // - A view's kept rows (the fovea under step weights) read a small part of each blurred layer, so
 //   the blur is computed only on the layer pixels some tap of the focus group reads (`touched`, one
-//   column span per layer row), as direct sparse accumulation of the kernel's non-zero weights along
-//   each row span (vectorized); kernels with many non-zeros go to cv::filter2D (DFT) on the whole
-//   layer instead. The adjoint's splat images are zero outside the same spans, so its correlation
-//   reads only those.
+//   column span per layer row), as direct sums of the kernel's non-zero weights, 32 columns at a
+//   time in registers; kernels with many non-zeros go to cv::filter2D (DFT) on the whole layer
+//   instead. The adjoint's splat images are zero outside the same spans, so its correlation runs
+//   only where P^T y can be non-zero (`adjoint_out_`).
 // - The chief ray's map does not depend on the focus, so the views of one gaze (a "family", one
 //   view per focus) share their warp taps: stored once, loaded once for all of them.
 // - Warp taps are stored as three arrays (index, fx, fy: 12 bytes per tap instead of the 20 of a
 //   BilinearTap; the neighbour steps are the layer's), and a tap that leaves the panel points at a
-//   zero pixel past the end of the blurred image instead of taking a branch.
+//   zero pixel past the end of the blurred image instead of taking a branch; the warp samples 8
+//   taps at a time (AVX2 gathers).
 // - Buffers live in a scratch pool reused across calls; each call runs one OpenMP region.
 // Every output element is computed by one thread in a fixed order, so results do not depend on the
 // thread count or the schedule.
@@ -970,7 +971,8 @@ std::uint64_t estimate_model_bytes(ModelKind kind, const ModelSetup& setup) {
   const double L = static_cast<double>(setup.stack.layers.size());
   double cols = 0;
   for (const auto& l : setup.stack.layers) cols += static_cast<double>(l.sampling.pixel_count());
-  if (kind == ModelKind::kFast) return static_cast<std::uint64_t>(rows * L * 12 + cols * 4 * 2 * 16);  // 12: a tap's index, fx, fy
+  // Fast: 12 bytes per tap (index, fx, fy), an upper bound: views of one gaze share their taps.
+  if (kind == ModelKind::kFast) return static_cast<std::uint64_t>(rows * L * 12 + cols * 4 * 2 * 16);
   // Exact, matrix-free: the plane maps only (rows are traced on the fly); the precomputed rows are
   // added by the model itself only when they fit its budget.
   double maps = 0;
