@@ -32,3 +32,24 @@ function(fro_test module)
   gtest_discover_tests(test_${module} DISCOVERY_MODE PRE_TEST
     PROPERTIES LABELS ${module} ENVIRONMENT "FRO_BIN_DIR=${PROJECT_BINARY_DIR}/bin")
 endfunction()
+
+# fro_umockdev_test(NAME n TARGET t LABELS ... [WRAPPED_LABELS ...] [ENVIRONMENT ...]): runs test
+# executable t under umockdev-wrapper with a private TMPDIR (../shared/design/stand-ins.md).
+# umockdev-wrapper preloads its library ahead of the ASan runtime, so ASan is told the order is
+# fine. WRAPPED_LABELS and ENVIRONMENT apply only under the wrapper. Without the wrapper the binary
+# runs plainly, so that its tests report SKIPPED with the reason rather than vanish.
+function(fro_umockdev_test)
+  cmake_parse_arguments(ARG "" "NAME;TARGET" "LABELS;WRAPPED_LABELS;ENVIRONMENT" ${ARGN})
+  find_program(FRO_UMOCKDEV_WRAPPER umockdev-wrapper)
+  if(FRO_UMOCKDEV_WRAPPER)
+    set(_tmp ${CMAKE_CURRENT_BINARY_DIR}/umockdev-tmp)
+    file(MAKE_DIRECTORY ${_tmp})
+    add_test(NAME ${ARG_NAME} COMMAND ${FRO_UMOCKDEV_WRAPPER} $<TARGET_FILE:${ARG_TARGET}>)
+    set(_env "TMPDIR=${_tmp}" "ASAN_OPTIONS=verify_asan_link_order=0" ${ARG_ENVIRONMENT})
+    set(_labels ${ARG_LABELS} ${ARG_WRAPPED_LABELS})
+    set_tests_properties(${ARG_NAME} PROPERTIES ENVIRONMENT "${_env}" LABELS "${_labels}" TIMEOUT 120)
+  else()
+    add_test(NAME ${ARG_NAME} COMMAND ${ARG_TARGET})
+    set_tests_properties(${ARG_NAME} PROPERTIES LABELS "${ARG_LABELS}" SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
+  endif()
+endfunction()

@@ -22,15 +22,4 @@ gtest_discover_tests(test_daemon DISCOVERY_MODE PRE_TEST
 add_executable(test_daemon_usb ${CMAKE_CURRENT_SOURCE_DIR}/umockdev/frod_usb_stage_test.cpp)
 target_link_libraries(test_daemon_usb PRIVATE fro::daemon fro::rig fro::firmware_host fro::sim GTest::gtest GTest::gtest_main)
 set_target_properties(test_daemon_usb PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
-find_program(FRO_DAEMON_UMOCKDEV_WRAPPER umockdev-wrapper)
-if(FRO_DAEMON_UMOCKDEV_WRAPPER)
-  set(_fro_daemon_umockdev_tmp ${CMAKE_CURRENT_BINARY_DIR}/umockdev-tmp)
-  file(MAKE_DIRECTORY ${_fro_daemon_umockdev_tmp})
-  add_test(NAME daemon.usb_umockdev COMMAND ${FRO_DAEMON_UMOCKDEV_WRAPPER} $<TARGET_FILE:test_daemon_usb>)
-  set_tests_properties(daemon.usb_umockdev PROPERTIES
-    ENVIRONMENT "TMPDIR=${_fro_daemon_umockdev_tmp};ASAN_OPTIONS=verify_asan_link_order=0"
-    LABELS "daemon;umockdev" TIMEOUT 120)
-else()
-  add_test(NAME daemon.usb_umockdev COMMAND test_daemon_usb)
-  set_tests_properties(daemon.usb_umockdev PROPERTIES LABELS "daemon;umockdev" SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
-endif()
+fro_umockdev_test(NAME daemon.usb_umockdev TARGET test_daemon_usb LABELS daemon umockdev)

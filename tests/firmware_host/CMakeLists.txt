@@ -11,20 +11,7 @@ target_sources(test_firmware_host PRIVATE ${_fro_sim_firmware_srcs})
 add_executable(test_firmware_host_usb ${CMAKE_CURRENT_SOURCE_DIR}/umockdev/usb_umockdev_test.cpp ${_fro_sim_firmware_srcs})
 target_link_libraries(test_firmware_host_usb PRIVATE fro::firmware_host fro::core GTest::gtest GTest::gtest_main)
 set_target_properties(test_firmware_host_usb PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
-find_program(FRO_UMOCKDEV_WRAPPER umockdev-wrapper)
-if(FRO_UMOCKDEV_WRAPPER)
-  set(_fro_umockdev_tmp ${CMAKE_CURRENT_BINARY_DIR}/umockdev-tmp)
-  file(MAKE_DIRECTORY ${_fro_umockdev_tmp})
-  add_test(NAME firmware_host.usb_umockdev COMMAND ${FRO_UMOCKDEV_WRAPPER} $<TARGET_FILE:test_firmware_host_usb>)
-  # umockdev-wrapper preloads its library ahead of the ASan runtime; ASan then refuses to start
-  # unless told that the order is fine. Under TSan, races inside umockdev, libudev and glib
-  # (uninstrumented, not ours) are suppressed by umockdev/tsan.supp.
-  set_tests_properties(firmware_host.usb_umockdev PROPERTIES
-    ENVIRONMENT "TMPDIR=${_fro_umockdev_tmp};ASAN_OPTIONS=verify_asan_link_order=0;TSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/umockdev/tsan.supp"
-    LABELS "firmware_host;umockdev;threads"
-    TIMEOUT 120)
-else()
-  # No wrapper: run it plainly so its tests report SKIPPED with the reason, rather than vanish.
-  add_test(NAME firmware_host.usb_umockdev COMMAND test_firmware_host_usb)
-  set_tests_properties(firmware_host.usb_umockdev PROPERTIES LABELS "firmware_host;umockdev" SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
-endif()
+# Under TSan, races inside umockdev, libudev and glib (uninstrumented, not ours) are suppressed by
+# umockdev/tsan.supp.
+fro_umockdev_test(NAME firmware_host.usb_umockdev TARGET test_firmware_host_usb LABELS firmware_host umockdev
+  WRAPPED_LABELS threads ENVIRONMENT "TSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/umockdev/tsan.supp")
