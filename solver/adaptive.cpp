@@ -7,6 +7,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "solver/targets.h"
+
 namespace fro::solver {
 namespace {
 
@@ -288,6 +290,11 @@ double scene_changed_fraction(const Scene& a, const Scene& b) {
 Result<std::unique_ptr<AdaptiveStream>> AdaptiveStream::create(const ProblemSpec& spec, const SolveOptions& options) {
   FRO_ASSIGN_OR_RETURN(auto solver, Solver::create(spec, options));
   std::unique_ptr<AdaptiveStream> s(new AdaptiveStream());
+  if (options.targets == TargetKind::kFast && solver->model()) {
+    const ForwardModel& P = *solver->model();
+    FRO_ASSIGN_OR_RETURN(s->targets_, detail::FastTargetRenderer::create(
+                                          detail::FastTargetGeometry{detail::rig_fov(spec.stack), P.setup().views, spec.retina, P.kept_rows(0)}));
+  }
   s->solver_ = std::move(solver);
   return s;
 }
@@ -302,7 +309,23 @@ Result<AdaptiveStream::Frame> AdaptiveStream::next(const Scene& scene) {
       return f;
     }
   }
-  FRO_ASSIGN_OR_RETURN(SolveResult r, solver_->solve(scene, previous_layers_.empty() ? nullptr : &previous_layers_));
+  if (targets_) {
+    FRO_ASSIGN_OR_RETURN(f.targets, targets_->render(scene, scene.channels()));
+    f.targets_tracked = true;
+    if (!f.targets.full && f.targets.rows_rendered == 0 && !previous_layers_.empty()) {
+      // The change lies where no view's kept rows look: the problem is the previous one.
+      f.layers = previous_layers_;
+      f.reused = true;
+      previous_scene_ = scene;
+      return f;
+    }
+  }
+  Result<SolveResult> solved = solver_->solve(scene, previous_layers_.empty() ? nullptr : &previous_layers_);
+  if (!solved.ok()) {
+    if (targets_) targets_->reset();  // its base frame would no longer be the one previous_layers_ solve
+    return solved.status();
+  }
+  SolveResult r = std::move(solved).value();
   previous_layers_ = r.layers;
   previous_scene_ = scene;
   f.layers = std::move(r.layers);

@@ -10,7 +10,10 @@
 //   empty views    a gaze whose fovea (step weights) sees no content at any focus is skipped: its
 //                  rows would only ask for black where the start is already black
 //   channels       one for a grey scene
-//   streaming      an unchanged frame is not solved again (AdaptiveStream)
+//   streaming      an unchanged frame is not solved again (AdaptiveStream); with fast targets
+//                  neither is a changed frame whose targets did not change (no view's kept rows
+//                  see the change), found by re-rendering only the tiles the change can reach
+//                  (detail::FastTargetRenderer)
 //
 // What the solver's API cannot express yet is reported in `AdaptivePlan::limits`, with the hook it
 // needs (per-view pupil samples, a minimum row weight, per-view kept rows for tile skipping).
@@ -25,6 +28,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/status.h"
+#include "solver/fast_target_renderer.h"
 #include "solver/problem.h"
 #include "solver/scene.h"
 #include "solver/solve.h"
@@ -106,7 +110,11 @@ Result<SolveResult> solve_adaptive(const Scene& scene, const ProblemSpec& spec, 
                                    const AdaptiveOptions& adaptive = {}, AdaptivePlan* plan = nullptr);
 
 // Streaming: frames of one geometry. A frame whose scene equals the previous one (same planes, same
-// pixels) is not solved again; any other frame is solved warm-started from the previous layers.
+// pixels) is not solved again. With fast targets (SolveOptions::targets), the stream also renders
+// each changed frame's targets incrementally (only the tiles the change reaches); a frame whose
+// targets come out unchanged is not solved again either. Any other frame is solved warm-started
+// from the previous layers. (Solver::solve renders its own targets today, so a solved frame's
+// targets are rendered twice: the incremental render costs tile_fraction of a full one.)
 class AdaptiveStream {
  public:
   static Result<std::unique_ptr<AdaptiveStream>> create(const ProblemSpec& spec, const SolveOptions& options);
@@ -114,6 +122,8 @@ class AdaptiveStream {
     std::vector<cv::Mat> layers;
     bool reused = false;           // unchanged: the previous layers, no solve
     double changed_fraction = 1;   // of the scene's pixels (max over planes)
+    bool targets_tracked = false;  // fast targets: `targets` says what the incremental render did
+    detail::FastTargetReport targets;
     SolveSummary summary;          // of the solve (empty when reused)
   };
   Result<Frame> next(const Scene& scene);
@@ -121,6 +131,7 @@ class AdaptiveStream {
  private:
   AdaptiveStream() = default;
   std::unique_ptr<Solver> solver_;
+  std::unique_ptr<detail::FastTargetRenderer> targets_;  // fast targets only
   std::optional<Scene> previous_scene_;
   std::vector<cv::Mat> previous_layers_;
 };

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <numeric>
 
+#include "solver/fast_target_renderer.h"
 #include "solver/forward_model.h"
 #include "solver/ray_geometry.h"
 #include "solver/targets.h"
@@ -84,43 +85,9 @@ void render_scene_pixels(const Scene& scene, std::pair<double, double> default_f
 Status render_scene_targets_fast(const Scene& scene, std::pair<double, double> default_fov, const std::vector<View>& views,
                                  const optics::ImageSampling& retina, const std::vector<std::int32_t>& pixels, int channels,
                                  std::vector<float>& targets) {
-  if (channels != 1 && channels != 3) return InvalidArgument("fast targets: channels must be 1 or 3");
-  const std::int64_t R = pixels.empty() ? retina.pixel_count() : static_cast<std::int64_t>(pixels.size());
-  const std::int64_t rows = R * static_cast<std::int64_t>(views.size());
-  targets.assign(static_cast<size_t>(rows * channels), 0.f);
-  std::vector<float> transmit(static_cast<size_t>(rows), 1.f), alpha_seen(static_cast<size_t>(rows)), seen(static_cast<size_t>(rows));
-  std::vector<size_t> order(scene.planes.size());
-  std::iota(order.begin(), order.end(), 0);
-  // Front to back, as render_scene_pixels composites.
-  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return scene.planes[a].depth_d > scene.planes[b].depth_d; });
-  for (size_t i : order) {
-    const ScenePlane& p = scene.planes[i];
-    if (!p.alpha.empty() && cv::countNonZero(p.alpha > 0) == 0) continue;  // an empty depth slice
-    const auto fov = p.fov_deg.value_or(default_fov);
-    ModelSetup setup;
-    setup.stack.layers = {optics::Layer{p.depth_d, {p.color.cols, p.color.rows, fov.first, fov.second}}};
-    setup.retina = retina;
-    setup.views = views;
-    setup.kept_rows = pixels;
-    FRO_ASSIGN_OR_RETURN(std::unique_ptr<ForwardModel> model, make_forward_model(ModelKind::kFast, setup));
-    const cv::Mat alpha = p.alpha.empty() ? cv::Mat(p.color.size(), CV_32FC1, cv::Scalar(1)) : p.alpha;
-    cv::Mat a = alpha.isContinuous() ? alpha : alpha.clone();
-    model->apply(a.ptr<float>(), alpha_seen.data());
-    std::vector<cv::Mat> ch;
-    cv::split(p.color, ch);
-    if (channels == 1 && ch.size() == 3) ch = {(ch[0] + ch[1] + ch[2]) / 3.0};
-    if (channels == 3 && ch.size() == 1) ch = {ch[0], ch[0], ch[0]};
-    for (int c = 0; c < channels; ++c) {
-      cv::Mat premultiplied = ch[static_cast<size_t>(c)].mul(alpha);  // continuous: a new matrix
-      model->apply(premultiplied.ptr<float>(), seen.data());
-      float* t = targets.data() + static_cast<std::int64_t>(c) * rows;
-#pragma omp parallel for if (rows > 65536)
-      for (std::int64_t r = 0; r < rows; ++r) t[r] += transmit[r] * seen[r];
-    }
-#pragma omp parallel for if (rows > 65536)
-    for (std::int64_t r = 0; r < rows; ++r) transmit[r] *= 1.f - std::clamp(alpha_seen[r], 0.f, 1.f);
-  }
-  for (float& v : targets) v = std::clamp(v, 0.f, 1.f);
+  // The per-plane blur, warp and compositing live in FastTargetRenderer, which streams re-render
+  // only what changed with the same code.
+  FRO_ASSIGN_OR_RETURN(targets, FastTargetRenderer::render_once(scene, FastTargetGeometry{default_fov, views, retina, pixels}, channels));
   return Status::Ok();
 }
 

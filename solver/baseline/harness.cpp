@@ -3,11 +3,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <ctime>
 #include <limits>
 
 #include "core/process_stats.h"
 #include "solver/contrast.h"
+#include "solver/fast_target_renderer.h"
 #include "solver/forward_model.h"
 #include "solver/metrics.h"
 #include "solver/targets.h"
@@ -90,6 +92,40 @@ Result<AssembledProjection<float>> assemble_fitting(BaselineSpec* bspec, std::st
 }
 
 }  // namespace
+
+Result<StreamingTargetsReport> measure_streaming_targets(const std::vector<Scene>& frames, const detail::FastTargetGeometry& geometry,
+                                                         int channels) {
+  if (frames.size() < 2) return InvalidArgument("streaming targets: need at least 2 frames, got " + std::to_string(frames.size()));
+  StreamingTargetsReport rep;
+  FRO_ASSIGN_OR_RETURN(auto renderer, detail::FastTargetRenderer::create(geometry));
+  FRO_RETURN_IF_ERROR(renderer->render(frames.front(), channels).status());  // the first frame: in full, not timed
+  std::vector<float> full;
+  for (size_t f = 1; f < frames.size(); ++f) {
+    // Alternate which goes first, so that neither always finds the caches warm.
+    auto time_full = [&]() -> Status {
+      const auto t0 = Clock::now();
+      FRO_RETURN_IF_ERROR(detail::render_scene_targets_fast(frames[f], geometry.default_fov_deg, geometry.views, geometry.retina,
+                                                            geometry.pixels, channels, full));
+      rep.full_s += seconds_since(t0);
+      return Status::Ok();
+    };
+    if (f % 2 == 1) FRO_RETURN_IF_ERROR(time_full());
+    FRO_ASSIGN_OR_RETURN(detail::FastTargetReport r, renderer->render(frames[f], channels));
+    if (f % 2 == 0) FRO_RETURN_IF_ERROR(time_full());
+    rep.incremental_s += r.seconds;
+    rep.tile_fraction += r.tile_fraction();
+    rep.row_fraction += r.rows_total > 0 ? static_cast<double>(r.rows_rendered) / static_cast<double>(r.rows_total) : 0.0;
+    rep.identical = rep.identical && full.size() == renderer->targets().size() &&
+                    std::memcmp(full.data(), renderer->targets().data(), full.size() * sizeof(float)) == 0;
+  }
+  rep.frames = static_cast<int>(frames.size()) - 1;
+  rep.full_s /= rep.frames;
+  rep.incremental_s /= rep.frames;
+  rep.tile_fraction /= rep.frames;
+  rep.row_fraction /= rep.frames;
+  rep.measured = true;
+  return rep;
+}
 
 double process_cpu_seconds() {
   timespec ts{};
@@ -240,6 +276,8 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
   spec.focal_depths_d = resolve_focal_depths(c.spec, &c.frames.front());
   const int channels = c.frames.front().channels();
 
+  std::optional<detail::FastTargetGeometry> target_geometry;
+  double solver_targets_total = 0;
   {  // Ours: the model is built once; each frame renders its targets and warm-starts.
     PeakRssProbe rss;
     double cpu_frames = 0;
@@ -259,6 +297,7 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
       frame_total += seconds_since(t0);
       cpu_frames += process_cpu_seconds() - cpu0;
       iter_total += r.summary.solve_s;
+      solver_targets_total += r.summary.targets_s;
       rep.ours.rows = r.summary.rows;
       rep.ours.cols = r.summary.cols;
       prev = std::move(r);
@@ -270,8 +309,17 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
     rep.iteration_solves_per_s = iter_total > 0 ? rep.frames_timed / iter_total : 0;
     rep.ours.layers = std::move(prev.layers);
     rep.ours.cpu_s = cpu_frames / rep.frames_timed;  // per frame
+    if (c.options.targets == TargetKind::kFast && solver->model())
+      target_geometry = detail::FastTargetGeometry{detail::rig_fov(spec.stack), solver->model()->setup().views, spec.retina,
+                                                   solver->model()->kept_rows(0)};
     solver.reset();
     rep.ours.peak_rss_bytes = rss.peak_bytes();
+  }
+  if (target_geometry) {
+    FRO_ASSIGN_OR_RETURN(rep.streaming_targets, measure_streaming_targets(c.frames, *target_geometry, channels));
+    const double frame_s = 1.0 / rep.solves_per_s;
+    const double solver_targets_s = solver_targets_total / rep.frames_timed;
+    rep.streaming_targets.projected_solves_per_s = 1.0 / (frame_s - solver_targets_s + rep.streaming_targets.incremental_s);
   }
 
   const int baseline_frames = std::min<int>(c.baseline_frames, static_cast<int>(c.frames.size()) - 1);

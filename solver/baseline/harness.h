@@ -23,6 +23,7 @@
 #include "solver/baseline/assembled_projection.h"
 #include "solver/adaptive.h"
 #include "solver/baseline/sart.h"
+#include "solver/fast_target_renderer.h"
 #include "solver/problem.h"
 #include "solver/scene.h"
 #include "solver/solve.h"
@@ -101,14 +102,32 @@ struct RealtimeCase {
   bool measure = true;       // quality of the last frame
   QualityOptions quality;
 };
+// Fast targets only: the timed frames' targets rendered both ways side by side, on the solver's own
+// geometry (views, kept rows): in full (detail::render_scene_targets_fast, what Solver::solve runs
+// today) and streamed (detail::FastTargetRenderer, only the changed tiles). Not part of
+// solves_per_s: Solver::solve renders its targets itself.
+struct StreamingTargetsReport {
+  bool measured = false;
+  int frames = 0;
+  double full_s = 0, incremental_s = 0;    // per frame (means)
+  double tile_fraction = 0, row_fraction = 0;  // re-rendered, mean over the frames
+  bool identical = true;                   // every streamed frame equal, bit for bit, to the full one
+  // The frame rate with the streamed targets in place of the solver's: per frame, the solve's time
+  // less its own target time plus the streamed render's (a projection until Solver streams them).
+  double projected_solves_per_s = 0;
+};
 struct RealtimeReport {
   SideReport ours, baseline;  // targets_s and iterations_s are per frame (means)
+  StreamingTargetsReport streaming_targets;
   double solves_per_s = 0, baseline_solves_per_s = 0;                          // targets + iterations
   double iteration_solves_per_s = 0, baseline_iteration_solves_per_s = 0;      // iterations only
   int frames_timed = 0, baseline_frames_timed = 0;
   bool baseline_ran = false;
 };
 Result<RealtimeReport> run_realtime(const RealtimeCase& c);
+// The side-by-side target measurement run_realtime makes (frames after the first are timed).
+Result<StreamingTargetsReport> measure_streaming_targets(const std::vector<Scene>& frames, const detail::FastTargetGeometry& geometry,
+                                                         int channels);
 
 // --adaptive against the full model on one scene (or a sequence: frames after the first are
 // warm-started; the adaptive side reuses unchanged frames and stops at `warm_tolerance`). Times are

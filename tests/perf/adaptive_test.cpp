@@ -183,6 +183,45 @@ TEST(Adaptive, StreamReusesAnUnchangedFrame) {
   EXPECT_EQ(f2->summary.start, "warm");
 }
 
+TEST(Adaptive, StreamWithFastTargetsSkipsAChangeNoFoveaSees) {
+  ProblemSpec spec;
+  spec.stack = optics::LayerStack::with_depths({1.0, 0.4}, {70, 36, 38.0, 19.0});
+  spec.retina = {120, 60, 38.0, 19.0};
+  spec.gazes = ProblemSpec::horizontal_gazes(-10, 10, 10);
+  spec.focal_depths_d = {0.4, 1.0};
+  spec.pupil_samples = 3;
+  spec.weights = WeightKind::kStep;  // the foveas' rows only (4 deg around each gaze)
+  SolveOptions o;
+  o.model = ModelKind::kFast;
+  o.targets = TargetKind::kFast;
+  o.iterations = 3;
+  auto stream = AdaptiveStream::create(spec, o);
+  ASSERT_TRUE(stream.ok()) << stream.status().to_string();
+  const Scene base = baseline::single_plane(SceneGeometry{70, 36, {38.0, 19.0}, true, 5}, 0.7);
+  Scene corner = base, centre = base;
+  corner.planes[0].color = base.planes[0].color.clone();
+  corner.planes[0].color(cv::Rect(0, 0, 3, 3)).setTo(0.99);  // top-left corner: (-19, 9.5) deg, no fovea's
+  centre.planes[0].color = corner.planes[0].color.clone();
+  centre.planes[0].color(cv::Rect(34, 17, 3, 3)).setTo(0.99);  // the centre: gaze 0's fovea
+  auto f0 = (*stream)->next(base);
+  ASSERT_TRUE(f0.ok()) << f0.status().to_string();
+  EXPECT_FALSE(f0->reused);
+  EXPECT_TRUE(f0->targets_tracked);
+  EXPECT_TRUE(f0->targets.full);
+  auto f1 = (*stream)->next(corner);
+  ASSERT_TRUE(f1.ok()) << f1.status().to_string();
+  EXPECT_GT(f1->changed_fraction, 0.0);
+  EXPECT_TRUE(f1->reused);  // the scene changed, its targets did not
+  EXPECT_EQ(f1->targets.rows_rendered, 0);
+  auto f2 = (*stream)->next(centre);
+  ASSERT_TRUE(f2.ok()) << f2.status().to_string();
+  EXPECT_FALSE(f2->reused);
+  EXPECT_FALSE(f2->targets.full);
+  EXPECT_GT(f2->targets.tiles_rendered, 0);
+  EXPECT_LT(f2->targets.tile_fraction(), 0.5);
+  EXPECT_EQ(f2->summary.start, "warm");
+}
+
 TEST(Adaptive, RejectsBadOptions) {
   AdaptiveOptions o;
   o.samples_per_blur_px = 0;

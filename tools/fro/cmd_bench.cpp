@@ -203,6 +203,19 @@ class BenchCommand final : public cli::Command {
                           {"goal_met", r.solves_per_s >= 30.0},
                           {"ours", side_json(r.ours, q)}};
       if (q) j["worst_gaze_fpsnr_db"] = r.ours.quality.worst_gaze_fpsnr_db;
+      if (r.streaming_targets.measured) {
+        const auto& st = r.streaming_targets;
+        j["targets_full_s"] = st.full_s;
+        j["targets_incremental_s"] = st.incremental_s;
+        j["streaming_targets"] = {{"frames", st.frames},
+                                  {"full_s", st.full_s},
+                                  {"incremental_s", st.incremental_s},
+                                  {"ratio", st.incremental_s > 0 ? st.full_s / st.incremental_s : 0.0},
+                                  {"tile_fraction", st.tile_fraction},
+                                  {"row_fraction", st.row_fraction},
+                                  {"identical", st.identical},
+                                  {"projected_solves_per_s", st.projected_solves_per_s}};
+      }
       if (r.baseline_ran) {
         j["baseline_solves_per_s"] = r.baseline_solves_per_s;
         j["baseline_iteration_solves_per_s"] = r.baseline_iteration_solves_per_s;
@@ -367,6 +380,13 @@ class BenchCommand final : public cli::Command {
         if (c.contains("baseline_solves_per_s")) {
           std::snprintf(line, sizeof line, "   baseline %8.2f solves/s   speedup %6.1fx", c["baseline_solves_per_s"].get<double>(),
                         c["speedup"].get<double>());
+          os << line;
+        }
+        if (c.contains("streaming_targets")) {
+          const auto& st = c["streaming_targets"];
+          std::snprintf(line, sizeof line, "   targets full %.4f s, changed tiles only %.4f s (%.1f %% of tiles%s)",
+                        st["full_s"].get<double>(), st["incremental_s"].get<double>(), 100.0 * st["tile_fraction"].get<double>(),
+                        st["identical"].get<bool>() ? ", identical" : ", DIFFERENT");
           os << line;
         }
       }

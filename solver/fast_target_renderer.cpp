@@ -1,0 +1,390 @@
+#include "solver/fast_target_renderer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <numeric>
+
+#include <opencv2/imgproc.hpp>
+
+#include "solver/ray_geometry.h"
+
+namespace fro::solver::detail {
+namespace {
+
+double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+
+bool same_chief_ray(const View& a, const View& b) { return a.pupil == b.pupil && a.rotation == b.rotation; }
+
+// The plane's channels as the targets take them: the mean for one channel of a colour plane, the
+// grey channel repeated for three channels of a grey plane.
+std::vector<cv::Mat> target_channels(const cv::Mat& color, int channels) {
+  std::vector<cv::Mat> ch;
+  cv::split(color, ch);
+  if (channels == 1 && ch.size() == 3) ch = {(ch[0] + ch[1] + ch[2]) / 3.0};
+  if (channels == 3 && ch.size() == 1) ch = {ch[0], ch[0], ch[0]};
+  return ch;
+}
+
+bool all_transparent(const ScenePlane& p) { return !p.alpha.empty() && cv::countNonZero(p.alpha > 0) == 0; }
+
+// Pixels where two same-sized images differ in any channel, as 0/255.
+cv::Mat differing(const cv::Mat& a, const cv::Mat& b) {
+  cv::Mat ne;
+  cv::compare(a.reshape(1, a.rows), b.reshape(1, b.rows), ne, cv::CMP_NE);
+  if (a.channels() == 1) return ne;
+  cv::Mat per_pixel;
+  cv::reduce(ne.reshape(a.channels(), a.rows).reshape(1, a.rows * a.cols), per_pixel, 1, cv::REDUCE_MAX);
+  return per_pixel.reshape(1, a.rows);
+}
+
+// Front-to-back compositing, one step: a plane adds its premultiplied colour times what the planes
+// before it let through, and lets through what its (blurred) alpha leaves. Both render paths call
+// these, so that their rows agree bit for bit.
+inline float add_behind(float acc, float transmit, float seen) { return acc + transmit * seen; }
+inline float let_through(float transmit, float alpha_seen) { return transmit * (1.f - std::clamp(alpha_seen, 0.f, 1.f)); }
+
+}  // namespace
+
+nlohmann::json FastTargetReport::to_json() const {
+  return {{"full", full},
+          {"full_reason", full_reason},
+          {"tiles_total", tiles_total},
+          {"tiles_rendered", tiles_rendered},
+          {"tile_fraction", tile_fraction()},
+          {"rows_total", rows_total},
+          {"rows_rendered", rows_rendered},
+          {"planes", planes},
+          {"planes_changed", planes_changed},
+          {"seconds", seconds}};
+}
+
+Status validate(const FastTargetGeometry& g) {
+  if (g.views.empty()) return InvalidArgument("fast targets: views is empty");
+  for (size_t v = 0; v < g.views.size(); ++v)
+    if (g.views[v].samples.empty()) return InvalidArgument("fast targets: views[" + std::to_string(v) + "] has no pupil samples");
+  FRO_RETURN_IF_ERROR(optics::validate(g.retina, "fast targets: retina"));
+  if (g.retina.pixel_count() > (std::int64_t{1} << 28)) return ResourceExhausted("fast targets: retina over 2^28 pixels");
+  const auto& fov = g.default_fov_deg;
+  if (!(fov.first > 0 && fov.first < 180 && fov.second > 0 && fov.second < 180))
+    return InvalidArgument("fast targets: default_fov_deg must lie in (0, 180), got " + std::to_string(fov.first) + " x " +
+                           std::to_string(fov.second));
+  if (g.tile_size < 1 || g.tile_size > 4096) return InvalidArgument("fast targets: tile_size must lie in [1, 4096], got " + std::to_string(g.tile_size));
+  for (size_t i = 0; i < g.pixels.size(); ++i) {
+    if (g.pixels[i] < 0 || g.pixels[i] >= g.retina.pixel_count())
+      return InvalidArgument("fast targets: pixels[" + std::to_string(i) + "] = " + std::to_string(g.pixels[i]) + " lies outside the " +
+                             std::to_string(g.retina.width) + "x" + std::to_string(g.retina.height) + " retina");
+    if (i > 0 && g.pixels[i] <= g.pixels[i - 1])
+      return InvalidArgument("fast targets: pixels must be strictly ascending (pixels[" + std::to_string(i) + "])");
+  }
+  return Status::Ok();
+}
+
+Result<std::unique_ptr<FastTargetRenderer>> FastTargetRenderer::create(FastTargetGeometry geometry) {
+  FRO_RETURN_IF_ERROR(validate(geometry));
+  return std::unique_ptr<FastTargetRenderer>(new FastTargetRenderer(std::move(geometry), true));
+}
+
+FastTargetRenderer::~FastTargetRenderer() = default;
+
+FastTargetRenderer::FastTargetRenderer(FastTargetGeometry geometry, bool track_changes)
+    : geometry_(std::move(geometry)), track_changes_(track_changes) {
+  pixels_ = geometry_.pixels.empty() ? all_pixels(geometry_.retina) : geometry_.pixels;
+  for (size_t v = 0; v < geometry_.views.size(); ++v) {
+    size_t f = 0;
+    while (f < families_.size() && !same_chief_ray(geometry_.views[static_cast<size_t>(families_[f][0])], geometry_.views[v])) ++f;
+    if (f == families_.size()) families_.emplace_back();
+    families_[f].push_back(static_cast<int>(v));
+    family_of_view_.push_back(static_cast<int>(f));
+  }
+  if (!track_changes_) return;
+  // Rows by tile (a counting sort keeps each tile's rows ascending), non-empty tiles only.
+  const int ts = geometry_.tile_size, W = geometry_.retina.width;
+  const int tiles_x = (W + ts - 1) / ts, tiles_y = (geometry_.retina.height + ts - 1) / ts;
+  std::vector<std::int64_t> count(static_cast<size_t>(tiles_x) * tiles_y + 1, 0);
+  auto tile_of = [&](std::int32_t p) { return static_cast<size_t>((p / W) / ts) * tiles_x + static_cast<size_t>((p % W) / ts); };
+  for (std::int32_t p : pixels_) ++count[tile_of(p) + 1];
+  std::partial_sum(count.begin(), count.end(), count.begin());
+  tile_rows_.resize(pixels_.size());
+  std::vector<std::int64_t> fill(count.begin(), count.end() - 1);
+  for (size_t r = 0; r < pixels_.size(); ++r) tile_rows_[static_cast<size_t>(fill[tile_of(pixels_[r])]++)] = static_cast<std::int32_t>(r);
+  for (size_t t = 0; t + 1 < count.size(); ++t)
+    if (count[t + 1] > count[t]) tiles_.push_back({count[t], count[t + 1]});
+}
+
+void FastTargetRenderer::reset() {
+  planes_.clear();
+  order_.clear();
+  channels_ = 0;
+  targets_.clear();
+}
+
+Status FastTargetRenderer::prepare_plane(const ScenePlane& p, PlaneState* st) const {
+  const auto fov = p.fov_deg.value_or(geometry_.default_fov_deg);
+  st->depth_d = p.depth_d;
+  st->sampling = {p.color.cols, p.color.rows, fov.first, fov.second};
+  st->color_channels = p.color.channels();
+  st->has_alpha = !p.alpha.empty();
+  st->empty = all_transparent(p);
+  if (!track_changes_) return Status::Ok();
+  st->color = p.color.clone();
+  st->alpha = p.alpha.empty() ? cv::Mat() : p.alpha.clone();
+  const optics::Layer layer{p.depth_d, st->sampling};
+  st->reach = 0;
+  for (const View& v : geometry_.views) st->reach = std::max(st->reach, disk_blur_kernel(v, layer).half());
+  // The plane pixels each tile's chief-ray taps read (the tap and its right and lower neighbours).
+  const size_t T = tiles_.size();
+  st->boxes.assign(families_.size() * T, Box{});
+  const int W = geometry_.retina.width;
+  for (size_t f = 0; f < families_.size(); ++f) {
+    const PlaneMap pm = make_plane_map(geometry_.views[static_cast<size_t>(families_[f][0])], {0.0, 0.0}, geometry_.retina, p.depth_d, st->sampling);
+    for (size_t t = 0; t < T; ++t) {
+      Box& b = st->boxes[f * T + t];
+      for (std::int64_t i = tiles_[t].begin; i < tiles_[t].end; ++i) {
+        const std::int32_t px = pixels_[static_cast<size_t>(tile_rows_[static_cast<size_t>(i)])];
+        double c, r;
+        if (!pm.map(px % W, px / W, &c, &r)) continue;
+        const BilinearTap tap = bilinear_tap(c, r, st->sampling.width, st->sampling.height);
+        if (tap.index < 0) continue;
+        const int row = tap.index / st->sampling.width, col = tap.index % st->sampling.width;
+        const int row2 = row + (tap.step_y ? 1 : 0), col2 = col + (tap.step_x ? 1 : 0);
+        if (b.empty()) b = {col, col2, row, row2};
+        else b = {std::min(b.c0, col), std::max(b.c1, col2), std::min(b.r0, row), std::max(b.r1, row2)};
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+Status FastTargetRenderer::render_plane(const ScenePlane& p, int channels, PlaneState* st,
+                                        const std::vector<std::vector<std::int32_t>>* rows_of_family) const {
+  const std::int64_t R = rows_per_view(), rows = this->rows();
+  const cv::Mat alpha = p.alpha.empty() ? cv::Mat(p.color.size(), CV_32FC1, cv::Scalar(1)) : p.alpha;
+  std::vector<cv::Mat> images{alpha.isContinuous() ? alpha : alpha.clone()};
+  const std::vector<cv::Mat> ch = target_channels(p.color, channels);
+  for (int c = 0; c < channels; ++c) images.push_back(ch[static_cast<size_t>(c)].mul(alpha));  // continuous: a new matrix
+  if (st->seen.size() != images.size()) st->seen.assign(images.size(), {});
+  for (auto& s : st->seen)
+    if (static_cast<std::int64_t>(s.size()) != rows) s.assign(static_cast<size_t>(rows), 0.f);
+  ModelSetup base;
+  base.stack.layers = {optics::Layer{st->depth_d, st->sampling}};
+  base.retina = geometry_.retina;
+
+  if (rows_of_family == nullptr) {  // every row: one model over every view
+    ModelSetup setup = base;
+    setup.views = geometry_.views;
+    setup.kept_rows = pixels_;
+    FRO_ASSIGN_OR_RETURN(std::unique_ptr<ForwardModel> model, make_forward_model(ModelKind::kFast, std::move(setup)));
+    for (size_t m = 0; m < images.size(); ++m) model->apply(images[m].ptr<float>(), st->seen[m].data());
+    return Status::Ok();
+  }
+  // The changed rows only, a model per family (its views share their taps). The families run side
+  // by side: each of these models is small enough to run its own product serially.
+  const std::int64_t F = static_cast<std::int64_t>(families_.size());
+  std::vector<Status> status(static_cast<size_t>(F));
+#pragma omp parallel for schedule(dynamic)
+  for (std::int64_t f = 0; f < F; ++f) {
+    const std::vector<std::int32_t>& rows_f = (*rows_of_family)[static_cast<size_t>(f)];
+    if (rows_f.empty()) continue;
+    ModelSetup setup = base;
+    for (int v : families_[static_cast<size_t>(f)]) setup.views.push_back(geometry_.views[static_cast<size_t>(v)]);
+    setup.kept_rows.reserve(rows_f.size());
+    for (std::int32_t r : rows_f) setup.kept_rows.push_back(pixels_[static_cast<size_t>(r)]);
+    auto model = make_forward_model(ModelKind::kFast, std::move(setup));
+    if (!model.ok()) {
+      status[static_cast<size_t>(f)] = model.status();
+      continue;
+    }
+    const std::int64_t n = static_cast<std::int64_t>(rows_f.size());
+    std::vector<float> out(static_cast<size_t>((*model)->rows()));
+    for (size_t m = 0; m < images.size(); ++m) {
+      (*model)->apply(images[m].ptr<float>(), out.data());
+      float* seen = st->seen[m].data();
+      const std::vector<int>& views = families_[static_cast<size_t>(f)];
+      for (size_t k = 0; k < views.size(); ++k)
+        for (std::int64_t i = 0; i < n; ++i) seen[views[k] * R + rows_f[static_cast<size_t>(i)]] = out[static_cast<size_t>(static_cast<std::int64_t>(k) * n + i)];
+    }
+  }
+  for (const Status& s : status) FRO_RETURN_IF_ERROR(s);
+  return Status::Ok();
+}
+
+// The one compositing both paths run, so that a re-rendered row equals a fully rendered one: front
+// to back, each plane adds its premultiplied colour times what the planes before it let through.
+void FastTargetRenderer::composite_rows(const std::vector<std::int64_t>* global_rows, int channels) {
+  const std::int64_t rows = this->rows();
+  const std::int64_t n = global_rows ? static_cast<std::int64_t>(global_rows->size()) : rows;
+  std::vector<const PlaneState*> visible;
+  for (size_t i : order_)
+    if (!planes_[i].empty) visible.push_back(&planes_[i]);
+  float* t = targets_.data();
+#pragma omp parallel for if (n > 65536)
+  for (std::int64_t i = 0; i < n; ++i) {
+    const std::int64_t g = global_rows ? (*global_rows)[static_cast<size_t>(i)] : i;
+    float acc[3] = {0.f, 0.f, 0.f};
+    float transmit = 1.f;
+    for (const PlaneState* pl : visible) {
+      for (int c = 0; c < channels; ++c) acc[c] = add_behind(acc[c], transmit, pl->seen[static_cast<size_t>(1 + c)][static_cast<size_t>(g)]);
+      transmit = let_through(transmit, pl->seen[0][static_cast<size_t>(g)]);
+    }
+    for (int c = 0; c < channels; ++c) t[c * rows + g] = std::clamp(acc[c], 0.f, 1.f);
+  }
+}
+
+Result<FastTargetReport> FastTargetRenderer::render_full(const Scene& scene, int channels, std::string reason) {
+  FastTargetReport rep;
+  rep.full = true;
+  rep.full_reason = std::move(reason);
+  reset();
+  std::vector<PlaneState> planes(scene.planes.size());
+  for (size_t i = 0; i < scene.planes.size(); ++i) FRO_RETURN_IF_ERROR(prepare_plane(scene.planes[i], &planes[i]));
+  std::vector<size_t> order(planes.size());
+  std::iota(order.begin(), order.end(), 0);
+  // Front to back: the nearest plane (largest diopter value) first; equal depths keep scene order.
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return planes[a].depth_d > planes[b].depth_d; });
+  const std::int64_t rows = this->rows();
+  std::vector<float> targets(static_cast<size_t>(rows * channels), 0.f);
+  if (track_changes_) {
+    for (size_t i = 0; i < scene.planes.size(); ++i)
+      if (!planes[i].empty) FRO_RETURN_IF_ERROR(render_plane(scene.planes[i], channels, &planes[i], nullptr));
+    planes_ = std::move(planes);
+    order_ = std::move(order);
+    targets_ = std::move(targets);
+    composite_rows(nullptr, channels);
+  } else {
+    // One frame: plane by plane, so that only one plane's contribution is held at a time (a
+    // many-slice RGB-D scene would hold slices x (channels + 1) x rows floats otherwise). The same
+    // per-row arithmetic as composite_rows, in the same order.
+    std::vector<float> transmit(static_cast<size_t>(rows), 1.f);
+    for (size_t i : order) {
+      PlaneState& st = planes[i];
+      if (st.empty) continue;
+      FRO_RETURN_IF_ERROR(render_plane(scene.planes[i], channels, &st, nullptr));
+      for (int c = 0; c < channels; ++c) {
+        float* t = targets.data() + static_cast<std::int64_t>(c) * rows;
+        const float* seen = st.seen[static_cast<size_t>(1 + c)].data();
+#pragma omp parallel for if (rows > 65536)
+        for (std::int64_t r = 0; r < rows; ++r) t[r] = add_behind(t[r], transmit[static_cast<size_t>(r)], seen[r]);
+      }
+      const float* alpha_seen = st.seen[0].data();
+#pragma omp parallel for if (rows > 65536)
+      for (std::int64_t r = 0; r < rows; ++r) transmit[static_cast<size_t>(r)] = let_through(transmit[static_cast<size_t>(r)], alpha_seen[r]);
+      st.seen.clear();
+    }
+    for (float& v : targets) v = std::clamp(v, 0.f, 1.f);
+    targets_ = std::move(targets);
+  }
+  channels_ = channels;
+  rep.planes = static_cast<int>(scene.planes.size());
+  rep.planes_changed = rep.planes;
+  rep.tiles_total = static_cast<std::int64_t>(tiles_.size() * geometry_.views.size());
+  rep.tiles_rendered = rep.tiles_total;
+  rep.rows_total = rep.rows_rendered = rows;
+  return rep;
+}
+
+Result<std::vector<float>> FastTargetRenderer::render_once(const Scene& scene, FastTargetGeometry geometry, int channels) {
+  if (channels != 1 && channels != 3) return InvalidArgument("fast targets: channels must be 1 or 3, got " + std::to_string(channels));
+  FRO_RETURN_IF_ERROR(validate(geometry));
+  FastTargetRenderer r(std::move(geometry), false);
+  FRO_RETURN_IF_ERROR(r.render_full(scene, channels, "one frame").status());
+  return std::move(r.targets_);
+}
+
+Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int channels) {
+  const double t0 = now_s();
+  if (channels != 1 && channels != 3) return InvalidArgument("fast targets: channels must be 1 or 3, got " + std::to_string(channels));
+  FRO_RETURN_IF_ERROR(validate(scene));
+  auto finish = [&](Result<FastTargetReport> r) -> Result<FastTargetReport> {
+    if (!r.ok()) {
+      reset();  // a half-updated frame is not a base for the next one
+      return r;
+    }
+    r->seconds = now_s() - t0;
+    return r;
+  };
+
+  // What forces a full render.
+  std::string reason;
+  if (channels_ == 0) reason = "first frame";
+  else if (channels != channels_) reason = "channel count changed from " + std::to_string(channels_) + " to " + std::to_string(channels);
+  else if (scene.planes.size() != planes_.size())
+    reason = "plane count changed from " + std::to_string(planes_.size()) + " to " + std::to_string(scene.planes.size());
+  for (size_t i = 0; reason.empty() && i < scene.planes.size(); ++i) {
+    const ScenePlane& p = scene.planes[i];
+    const PlaneState& st = planes_[i];
+    const auto fov = p.fov_deg.value_or(geometry_.default_fov_deg);
+    const std::string name = "plane " + std::to_string(i) + "'s ";
+    if (p.depth_d != st.depth_d) reason = name + "depth changed";
+    else if (p.color.cols != st.sampling.width || p.color.rows != st.sampling.height) reason = name + "size changed";
+    else if (fov.first != st.sampling.fov_x_deg || fov.second != st.sampling.fov_y_deg) reason = name + "field of view changed";
+    else if (p.color.channels() != st.color_channels) reason = name + "channel count changed";
+    else if (p.alpha.empty() != !st.has_alpha) reason = name + "alpha appeared or went";
+  }
+  if (!reason.empty()) return finish(render_full(scene, channels, std::move(reason)));
+
+  FastTargetReport rep;
+  rep.full = false;
+  rep.planes = static_cast<int>(planes_.size());
+  const size_t T = tiles_.size(), F = families_.size();
+  rep.tiles_total = static_cast<std::int64_t>(T * geometry_.views.size());
+  rep.rows_total = rows();
+  std::vector<char> tile_dirty(F * T, 0);  // [family * T + tile]: composite again
+  for (size_t i = 0; i < scene.planes.size(); ++i) {
+    const ScenePlane& p = scene.planes[i];
+    PlaneState& st = planes_[i];
+    const bool now_empty = all_transparent(p);
+    if (st.empty && now_empty) continue;  // contributes nothing either way
+    const bool toggled = st.empty != now_empty;
+    cv::Mat changed;
+    if (!toggled) {
+      changed = differing(p.color, st.color);
+      if (st.has_alpha) changed |= differing(p.alpha, st.alpha);
+      if (cv::countNonZero(changed) == 0) continue;
+    }
+    ++rep.planes_changed;
+    // Which tiles read a changed pixel through the blur (an integral image answers per box).
+    cv::Mat integral;
+    if (!toggled) cv::integral(changed / 255, integral, CV_32S);
+    auto box_changed = [&](const Box& b) {
+      if (b.empty()) return false;
+      if (toggled) return true;
+      const int c0 = std::max(0, b.c0 - st.reach), c1 = std::min(st.sampling.width - 1, b.c1 + st.reach);
+      const int r0 = std::max(0, b.r0 - st.reach), r1 = std::min(st.sampling.height - 1, b.r1 + st.reach);
+      const std::int32_t sum = integral.at<std::int32_t>(r1 + 1, c1 + 1) - integral.at<std::int32_t>(r0, c1 + 1) -
+                               integral.at<std::int32_t>(r1 + 1, c0) + integral.at<std::int32_t>(r0, c0);
+      return sum > 0;
+    };
+    std::vector<std::vector<std::int32_t>> rows_of_family(F);
+    for (size_t f = 0; f < F; ++f) {
+      for (size_t t = 0; t < T; ++t) {
+        if (!box_changed(st.boxes[f * T + t])) continue;
+        tile_dirty[f * T + t] = 1;
+        rows_of_family[f].insert(rows_of_family[f].end(), tile_rows_.begin() + tiles_[t].begin, tile_rows_.begin() + tiles_[t].end);
+      }
+      std::sort(rows_of_family[f].begin(), rows_of_family[f].end());  // the model keeps ascending pixels
+    }
+    st.empty = now_empty;
+    st.color = p.color.clone();
+    if (st.has_alpha) st.alpha = p.alpha.clone();
+    if (!now_empty) {
+      if (toggled) st.seen.clear();  // rows it did not render since it vanished read nothing of it: zero
+      const Status s = render_plane(p, channels, &st, &rows_of_family);
+      if (!s.ok()) return finish(s);
+    }
+  }
+  std::vector<std::int64_t> global_rows;
+  const std::int64_t R = rows_per_view();
+  for (size_t f = 0; f < F; ++f)
+    for (size_t t = 0; t < T; ++t) {
+      if (!tile_dirty[f * T + t]) continue;
+      for (int v : families_[f]) {
+        ++rep.tiles_rendered;
+        for (std::int64_t i = tiles_[t].begin; i < tiles_[t].end; ++i) global_rows.push_back(v * R + tile_rows_[static_cast<size_t>(i)]);
+      }
+    }
+  rep.rows_rendered = static_cast<std::int64_t>(global_rows.size());
+  composite_rows(&global_rows, channels);
+  return finish(rep);
+}
+
+}  // namespace fro::solver::detail
