@@ -201,5 +201,38 @@ void BM_RealtimeFastProduct(benchmark::State& state) {
 }
 BENCHMARK(BM_RealtimeFastProduct)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// Colour in one pass: apply_channels / adjoint_channels over C interleaved channels (the solver's
+// colour products). items_per_second counts channel-products, so C = 3 against C = 1 reads as the
+// batching's gain per channel. args: {size: 0 realtime, 1 offline; model: 0 exact, 1 fast;
+// channels C; 0 apply, 1 adjoint}. The exact model at the realtime size is not built here.
+void BM_ChannelsProduct(benchmark::State& state) {
+  const int C = static_cast<int>(state.range(2));
+  const ForwardModel* m = nullptr;
+  if (state.range(0) == 0) {
+    m = realtime_products().fast.get();
+  } else {
+    Case& c = get_case(1);
+    m = state.range(1) ? c.fast.get() : c.exact.get();
+  }
+  std::mt19937 rng(13);
+  std::uniform_real_distribution<float> u(0, 1);
+  std::vector<float> x(static_cast<size_t>(m->cols()) * C), y(static_cast<size_t>(m->rows()) * C);
+  for (auto& v : x) v = u(rng);
+  for (auto& v : y) v = u(rng);
+  for (auto _ : state) {
+    if (state.range(3)) m->adjoint_channels(y.data(), x.data(), C);
+    else m->apply_channels(x.data(), y.data(), C);
+    benchmark::DoNotOptimize(x.data());
+    benchmark::DoNotOptimize(y.data());
+  }
+  state.SetItemsProcessed(state.iterations() * C);
+  state.counters["rows"] = static_cast<double>(m->rows());
+}
+BENCHMARK(BM_ChannelsProduct)
+    ->ArgsProduct({{0}, {1}, {1, 3}, {0, 1}})
+    ->ArgsProduct({{1}, {0, 1}, {1, 3}, {0, 1}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
 }  // namespace
 }  // namespace fro::solver

@@ -67,6 +67,28 @@ ForwardModel::ForwardModel(ModelSetup setup) : setup_(std::move(setup)) {
   kept_rows_ = setup_.kept_rows.empty() ? detail::all_pixels(setup_.retina) : setup_.kept_rows;
 }
 
+void ForwardModel::apply_channels(const float* x, float* y, int C) const {
+  if (C == 1) return apply(x, y);
+  const std::int64_t n = cols(), m = rows();
+  std::vector<float> xc(static_cast<size_t>(n)), yc(static_cast<size_t>(m));
+  for (int c = 0; c < C; ++c) {
+    for (std::int64_t i = 0; i < n; ++i) xc[i] = x[i * C + c];
+    apply(xc.data(), yc.data());
+    for (std::int64_t r = 0; r < m; ++r) y[r * C + c] = yc[r];
+  }
+}
+
+void ForwardModel::adjoint_channels(const float* y, float* x, int C) const {
+  if (C == 1) return adjoint(y, x);
+  const std::int64_t n = cols(), m = rows();
+  std::vector<float> xc(static_cast<size_t>(n)), yc(static_cast<size_t>(m));
+  for (int c = 0; c < C; ++c) {
+    for (std::int64_t r = 0; r < m; ++r) yc[r] = y[r * C + c];
+    adjoint(yc.data(), xc.data());
+    for (std::int64_t i = 0; i < n; ++i) x[i * C + c] = xc[i];
+  }
+}
+
 std::vector<float> ForwardModel::row_sums() const {
   std::vector<float> ones(static_cast<size_t>(cols()), 1.f), out(static_cast<size_t>(rows()));
   apply(ones.data(), out.data());
@@ -304,7 +326,173 @@ class ExactModel final : public ForwardModel {
     }
   }
 
+  // C channels in one pass over the precomputed runs: each value is loaded once for C products
+  // (the runs are what the products stream from memory). The matrix-free path and C > 4 take the
+  // per-channel default.
+  void apply_channels(const float* x, float* y, int C) const override {
+    if (C == 1) return apply(x, y);
+    if (precomputed_ && C == 2) return apply_runs<2>(x, y);
+    if (precomputed_ && C == 3) return apply_runs<3>(x, y);
+    if (precomputed_ && C == 4) return apply_runs<4>(x, y);
+    ForwardModel::apply_channels(x, y, C);
+  }
+  void adjoint_channels(const float* y, float* x, int C) const override {
+    if (C == 1) return adjoint(y, x);
+    if (precomputed_ && C == 2) return adjoint_runs<2>(y, x);
+    if (precomputed_ && C == 3) return adjoint_runs<3>(y, x);
+    if (precomputed_ && C == 4) return adjoint_runs<4>(y, x);
+    ForwardModel::adjoint_channels(y, x, C);
+  }
+
  private:
+  template <int C>
+  void apply_runs(const float* x, float* y) const {
+    const std::int64_t nb = num_blocks();
+#pragma omp parallel for schedule(dynamic) if (nb > 16)
+    for (std::int64_t b = 0; b < nb; ++b) {
+      const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
+      const Block& blk = blocks_[b];
+      for (std::int64_t r = r0; r < r1; ++r) {
+#ifdef __AVX2__
+        if constexpr (C == 3) {
+          row_apply3(blk, r - r0, x, y + r * 3);
+          continue;
+        }
+#endif
+        float acc[C] = {};
+        const float* v = blk.val.data() + blk.val_ptr[r - r0];
+        for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
+          const float* xs = x + static_cast<std::int64_t>(blk.runs[k].col) * C;
+          const int n = blk.runs[k].len;
+          for (int i = 0; i < n; ++i)
+            for (int c = 0; c < C; ++c) acc[c] += v[i] * xs[i * C + c];
+          v += n;
+        }
+        for (int c = 0; c < C; ++c) y[r * C + c] = acc[c];
+      }
+    }
+  }
+
+  // As adjoint(): per-thread copies over a static schedule, added in thread order (the same bits
+  // run to run for a fixed thread count).
+  template <int C>
+  void adjoint_runs(const float* y, float* x) const {
+    const std::int64_t n = cols() * C, nb = num_blocks();
+    const int team = nb > 16 ? omp_get_max_threads() : 1;
+    std::vector<std::vector<float>> partial(static_cast<size_t>(team));
+#pragma omp parallel num_threads(team) if (team > 1)
+    {
+      std::vector<float>& local = partial[static_cast<size_t>(omp_get_thread_num())];
+      local.assign(static_cast<size_t>(n), 0.f);
+#pragma omp for schedule(static)
+      for (std::int64_t b = 0; b < nb; ++b) {
+        const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
+        const Block& blk = blocks_[b];
+        for (std::int64_t r = r0; r < r1; ++r) {
+          float yr[C];
+          bool any = false;
+          for (int c = 0; c < C; ++c) yr[c] = y[r * C + c], any |= yr[c] != 0.f;
+          if (!any) continue;
+#ifdef __AVX2__
+          if constexpr (C == 3) {
+            row_adjoint3(blk, r - r0, yr, local.data());
+            continue;
+          }
+#endif
+          const float* v = blk.val.data() + blk.val_ptr[r - r0];
+          for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
+            float* xs = local.data() + static_cast<std::int64_t>(blk.runs[k].col) * C;
+            const int len = blk.runs[k].len;
+            for (int i = 0; i < len; ++i)
+              for (int c = 0; c < C; ++c) xs[i * C + c] += v[i] * yr[c];
+            v += len;
+          }
+        }
+      }
+    }
+#pragma omp parallel for schedule(static) if (n > 32768 && team > 1)
+    for (std::int64_t i = 0; i < n; ++i) {
+      float sum = 0.f;
+      for (const std::vector<float>& p : partial)
+        if (!p.empty()) sum += p[static_cast<size_t>(i)];
+      x[i] = sum;
+    }
+  }
+
+  struct Block;
+#ifdef __AVX2__
+  // Three interleaved channels, 8 floats at a time. A run of n values meets 3n consecutive floats
+  // of x; each group of 8 values is widened to 24 (v0 v0 v0 v1 ...: three permutes) for three
+  // vectors of x. Element e of a run is channel e mod 3, so the three vectors of a group hold the
+  // channels in three fixed lane patterns, one accumulator each, summed per channel at the row's
+  // end. Tails are masked loads (masked lanes read nothing, give 0).
+  static __m256i first_lanes(int n) {
+    static const std::int32_t bits[16] = {-1, -1, -1, -1, -1, -1, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0};
+    __m256i m;
+    std::memcpy(&m, bits + 8 - std::clamp(n, 0, 8), sizeof m);
+    return m;
+  }
+  static __m256 widen3(__m256 v, int q) {
+    static const std::int32_t idx[3][8] = {{0, 0, 0, 1, 1, 1, 2, 2}, {2, 3, 3, 3, 4, 4, 4, 5}, {5, 5, 6, 6, 6, 7, 7, 7}};
+    __m256i i;
+    std::memcpy(&i, idx[q], sizeof i);
+    return _mm256_permutevar8x32_ps(v, i);
+  }
+  // Lane l of accumulator q holds channel (l + 2 q) mod 3.
+  static int lane_channel(int q, int l) { return (l + 2 * q) % 3; }
+
+  void row_apply3(const Block& blk, std::int64_t row, const float* x, float* y3) const {
+    __m256 acc[3] = {_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps()};
+    const float* v = blk.val.data() + blk.val_ptr[row];
+    for (std::int64_t k = blk.run_ptr[row]; k < blk.run_ptr[row + 1]; ++k) {
+      const float* xs = x + static_cast<std::int64_t>(blk.runs[k].col) * 3;
+      const int n = blk.runs[k].len;
+      for (int i = 0; i < n; i += 8) {
+        const int nv = std::min(8, n - i), ne = 3 * nv;
+        const __m256 vv = nv == 8 ? _mm256_loadu_ps(v + i) : _mm256_maskload_ps(v + i, first_lanes(nv));
+        for (int q = 0; q < 3 && 8 * q < ne; ++q) {
+          const float* xe = xs + 3 * i + 8 * q;
+          const __m256 xq = ne - 8 * q >= 8 ? _mm256_loadu_ps(xe) : _mm256_maskload_ps(xe, first_lanes(ne - 8 * q));
+          acc[q] = _mm256_fmadd_ps(widen3(vv, q), xq, acc[q]);
+        }
+      }
+      v += n;
+    }
+    float lanes[3][8];
+    for (int q = 0; q < 3; ++q) _mm256_storeu_ps(lanes[q], acc[q]);
+    float sum[3] = {0.f, 0.f, 0.f};
+    for (int q = 0; q < 3; ++q)
+      for (int l = 0; l < 8; ++l) sum[lane_channel(q, l)] += lanes[q][l];
+    y3[0] = sum[0], y3[1] = sum[1], y3[2] = sum[2];
+  }
+
+  // x[(col + i) 3 + c] += v_i y_c: per element the fused multiply-add of the C = 1 adjoint.
+  static void row_adjoint3(const Block& blk, std::int64_t row, const float* yr, float* x) {
+    const __m256 yq[3] = {_mm256_setr_ps(yr[0], yr[1], yr[2], yr[0], yr[1], yr[2], yr[0], yr[1]),
+                          _mm256_setr_ps(yr[2], yr[0], yr[1], yr[2], yr[0], yr[1], yr[2], yr[0]),
+                          _mm256_setr_ps(yr[1], yr[2], yr[0], yr[1], yr[2], yr[0], yr[1], yr[2])};
+    const float* v = blk.val.data() + blk.val_ptr[row];
+    for (std::int64_t k = blk.run_ptr[row]; k < blk.run_ptr[row + 1]; ++k) {
+      float* xs = x + static_cast<std::int64_t>(blk.runs[k].col) * 3;
+      const int n = blk.runs[k].len;
+      for (int i = 0; i < n; i += 8) {
+        const int nv = std::min(8, n - i), ne = 3 * nv;
+        const __m256 vv = nv == 8 ? _mm256_loadu_ps(v + i) : _mm256_maskload_ps(v + i, first_lanes(nv));
+        for (int q = 0; q < 3 && 8 * q < ne; ++q) {
+          float* xe = xs + 3 * i + 8 * q;
+          if (ne - 8 * q >= 8) {
+            _mm256_storeu_ps(xe, _mm256_fmadd_ps(widen3(vv, q), yq[q], _mm256_loadu_ps(xe)));
+          } else {
+            const __m256i m = first_lanes(ne - 8 * q);
+            _mm256_maskstore_ps(xe, m, _mm256_fmadd_ps(widen3(vv, q), yq[q], _mm256_maskload_ps(xe, m)));
+          }
+        }
+      }
+      v += n;
+    }
+  }
+#endif
+
   struct Block {
     std::vector<std::int64_t> run_ptr;  // per row, into runs
     std::vector<std::int64_t> val_ptr;  // per row, into val
@@ -456,9 +644,24 @@ class FastModel final : public ForwardModel {
     return b + static_cast<std::uint64_t>(group_views_.size()) * cols() * 4 * 2;
   }
 
-  void apply(const float* x, float* y) const override {
+  void apply(const float* x, float* y) const override { apply_impl(x, y, 1); }
+  void adjoint(const float* y, float* x) const override { adjoint_impl(y, x, 1); }
+  // C channels in one pass: every tap, span and kernel weight is loaded once for C values; the
+  // blur runs over interleaved rows (a row of W pixels is W * C floats, kernel offsets times C).
+  void apply_channels(const float* x, float* y, int C) const override {
+    if (C > kMaxBatchChannels) return ForwardModel::apply_channels(x, y, C);
+    apply_impl(x, y, C);
+  }
+  void adjoint_channels(const float* y, float* x, int C) const override {
+    if (C > kMaxBatchChannels) return ForwardModel::adjoint_channels(y, x, C);
+    adjoint_impl(y, x, C);
+  }
+
+ private:
+  // apply/adjoint over C interleaved channels (C = 1: the single-channel products).
+  void apply_impl(const float* x, float* y, int C) const {
     const std::int64_t L = num_layers(), R = rows_per_view();
-    ScratchLease lease(*this);
+    ScratchLease lease(*this, C);
     Scratch& sc = lease.get();
     const std::int64_t items = static_cast<std::int64_t>(apply_items_.size());
     const std::int64_t blocks = (R + kWarpBlock - 1) / kWarpBlock;
@@ -470,12 +673,12 @@ class FastModel final : public ForwardModel {
       for (std::int64_t i = 0; i < items; ++i) {
         const WorkItem& w = apply_items_[static_cast<size_t>(i)];
         const size_t j = static_cast<size_t>(w.target) % static_cast<size_t>(L);
-        const float* src = x + layer_offset(static_cast<int>(j));
+        const float* src = x + layer_offset(static_cast<int>(j)) * C;
         float* out = sc.blurred[static_cast<size_t>(w.target)].data();
-        if (w.row < 0) blur_whole(src, out, layers_[j], kernels_[static_cast<size_t>(w.target)], false);
+        if (w.row < 0) blur_whole(src, out, layers_[j], kernels_[static_cast<size_t>(w.target)], false, C);
         else correlate_span(src, layers_[j], kernels_[static_cast<size_t>(w.target)].taps, w.row,
                             touched_[static_cast<size_t>(w.target)][static_cast<size_t>(w.row)],
-                            out + static_cast<std::int64_t>(w.row) * layers_[j].width, false);
+                            out + static_cast<std::int64_t>(w.row) * layers_[j].width * C, false, C);
       }
       // 2. The warps, per tap family and block of rows: each tap is loaded once for all the views
       // that share it (one per focus), and each view reads its group's blurred layers.
@@ -484,6 +687,10 @@ class FastModel final : public ForwardModel {
         const size_t f = static_cast<size_t>(i / blocks);
         const std::int64_t r0 = (i % blocks) * kWarpBlock, r1 = std::min(R, r0 + kWarpBlock);
         const std::vector<int>& fam = families_[f];
+        if (C != 1) {
+          for (int v : fam) warp_view_channels(f, v, sc, r0, r1, C, y);
+          continue;
+        }
         if (L <= kMaxFusedLayers && fam.size() <= kMaxFusedViews) {
           // Each row's taps are loaded once for every view of the family and every layer.
           const float* imgs[kMaxFusedViews][kMaxFusedLayers];
@@ -546,9 +753,9 @@ class FastModel final : public ForwardModel {
     }
   }
 
-  void adjoint(const float* y, float* x) const override {
+  void adjoint_impl(const float* y, float* x, int C) const {
     const std::int64_t L = num_layers(), G = static_cast<std::int64_t>(group_views_.size()), R = rows_per_view();
-    ScratchLease lease(*this);
+    ScratchLease lease(*this, C);
     Scratch& sc = lease.get();
     // Splat targets: a layer and a range of focus groups, at least as many targets as threads. Each
     // image (group, layer) is written by one thread, its views in family order, whatever the split.
@@ -573,13 +780,26 @@ class FastModel final : public ForwardModel {
             const auto& spans = touched_[img];
             for (int r = 0; r < lg.height; ++r)
               if (spans[r].lo <= spans[r].hi)
-                std::fill(a.begin() + r * lg.width + spans[r].lo, a.begin() + r * lg.width + spans[r].hi + 1, 0.f);
+                std::fill(a.begin() + (static_cast<std::int64_t>(r) * lg.width + spans[r].lo) * C,
+                          a.begin() + (static_cast<std::int64_t>(r) * lg.width + spans[r].hi + 1) * C, 0.f);
           } else {
             std::fill(a.begin(), a.end(), 0.f);
           }
         }
         const std::int32_t sx = lg.step_x, sy = lg.step_y;
-        for (size_t f = 0; f < families_.size(); ++f) {
+        for (size_t f = 0; C != 1 && f < families_.size(); ++f) {
+          const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
+          for (int v : families_[f]) {
+            const std::int64_t g = view_group_[v];
+            if (g < g0 || g >= g1) continue;
+            float* im = sc.acc[static_cast<size_t>(g * L + j)].data();
+            const float* yv = y + view_offset(v) * C;
+            if (C == 3) splat_view_channels<3>(im, tap_index_.data() + base, tap_fx_.data() + base, tap_fy_.data() + base, R, sx, sy, yv);
+            else if (C == 2) splat_view_channels<2>(im, tap_index_.data() + base, tap_fx_.data() + base, tap_fy_.data() + base, R, sx, sy, yv);
+            else splat_view_channels<4>(im, tap_index_.data() + base, tap_fx_.data() + base, tap_fy_.data() + base, R, sx, sy, yv);
+          }
+        }
+        for (size_t f = 0; C == 1 && f < families_.size(); ++f) {
           const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
           const std::int32_t* idx = tap_index_.data() + base;
           const float* fx = tap_fx_.data() + base;
@@ -616,7 +836,7 @@ class FastModel final : public ForwardModel {
         }
         for (std::int64_t g = g0; g < g1; ++g) {
           const size_t img = static_cast<size_t>(g * L + j);
-          if (!kernels_[img].direct) blur_whole(sc.acc[img].data(), sc.corr[img].data(), lg, kernels_[img], true);
+          if (!kernels_[img].direct) blur_whole(sc.acc[img].data(), sc.corr[img].data(), lg, kernels_[img], true, C);
         }
       }
       // 2. x_j = sum over groups, in group order, of the splat image correlated with the flipped kernel.
@@ -625,26 +845,29 @@ class FastModel final : public ForwardModel {
         const WorkItem& w = adjoint_items_[static_cast<size_t>(i)];
         const size_t j = static_cast<size_t>(w.target);
         const LayerGeometry& lg = layers_[j];
-        float* xr = x + layer_offset(static_cast<int>(j)) + static_cast<std::int64_t>(w.row) * lg.width;
-        std::fill(xr, xr + lg.width, 0.f);
+        const std::int64_t row_len = static_cast<std::int64_t>(lg.width) * C;
+        float* xr = x + layer_offset(static_cast<int>(j)) * C + static_cast<std::int64_t>(w.row) * row_len;
+        std::fill(xr, xr + row_len, 0.f);
         for (std::int64_t g = 0; g < G; ++g) {
           const size_t t = static_cast<size_t>(g * L) + j;
           const FastKernel& k = kernels_[t];
           if (k.direct) {
             const RowSpan span = adjoint_out_[t][static_cast<size_t>(w.row)];
-            if (span.lo <= span.hi) correlate_span(sc.acc[t].data(), lg, k.flipped, w.row, span, xr, true);
+            if (span.lo <= span.hi) correlate_span(sc.acc[t].data(), lg, k.flipped, w.row, span, xr, true, C);
           } else {
-            const float* c = sc.corr[t].data() + static_cast<std::int64_t>(w.row) * lg.width;
+            const float* c = sc.corr[t].data() + static_cast<std::int64_t>(w.row) * row_len;
 #pragma omp simd
-            for (int col = 0; col < lg.width; ++col) xr[col] += c[col];
+            for (std::int64_t e = 0; e < row_len; ++e) xr[e] += c[e];
           }
         }
       }
     }
   }
 
- private:
-  static constexpr std::int64_t kWarpBlock = 1024;  // rows per unit of warp work (their taps fit in L1)
+  static constexpr std::int64_t kWarpBlock = 1024;
+  // Batched products take up to this many channels (cv::filter2D's interleaved images); more go
+  // through the per-channel default.
+  static constexpr int kMaxBatchChannels = 4;  // rows per unit of warp work (their taps fit in L1)
   // The fused warp loops hold a family's views and a view's layers in small arrays.
   static constexpr size_t kMaxFusedViews = 16;
   static constexpr std::int64_t kMaxFusedLayers = 4;
@@ -674,20 +897,23 @@ class FastModel final : public ForwardModel {
     int target, row;
   };
   struct Scratch {
+    int channels = 1;                                    // interleaved channels of every image
     std::vector<std::vector<float>> blurred, acc, corr;  // [group * L + layer]
   };
   // Borrows a scratch set for one call (calls from several threads each get their own).
   class ScratchLease {
    public:
-    explicit ScratchLease(const FastModel& m) : m_(m) {
+    ScratchLease(const FastModel& m, int channels) : m_(m) {
       {
         std::lock_guard<std::mutex> lock(m_.pool_mutex_);
-        if (!m_.pool_.empty()) {
-          s_ = std::move(m_.pool_.back());
-          m_.pool_.pop_back();
-        }
+        for (size_t i = m_.pool_.size(); i-- > 0;)
+          if (m_.pool_[i]->channels == channels) {
+            s_ = std::move(m_.pool_[i]);
+            m_.pool_.erase(m_.pool_.begin() + static_cast<std::ptrdiff_t>(i));
+            break;
+          }
       }
-      if (!s_) s_ = m_.make_scratch();
+      if (!s_) s_ = m_.make_scratch(channels);
     }
     ~ScratchLease() {
       std::lock_guard<std::mutex> lock(m_.pool_mutex_);
@@ -831,17 +1057,21 @@ class FastModel final : public ForwardModel {
       for (int r = 0; r < layers_[j].height; ++r) adjoint_items_.push_back({static_cast<int>(j), r});
   }
 
-  std::unique_ptr<Scratch> make_scratch() const {
+  std::unique_ptr<Scratch> make_scratch(int C) const {
     auto s = std::make_unique<Scratch>();
+    s->channels = C;
     const size_t L = layers_.size(), G = group_views_.size();
     s->blurred.resize(G * L);
     s->acc.resize(G * L);
     s->corr.resize(G * L);
     for (size_t t = 0; t < G * L; ++t) {
       const LayerGeometry& lg = layers_[t % L];
-      s->blurred[t].assign(lg.padded(), 0.f);  // the padding past W*H stays 0: the zero pixel
-      s->acc[t].assign(lg.padded(), 0.f);
-      if (!kernels_[t].direct) s->corr[t].assign(static_cast<size_t>(lg.width) * lg.height, 0.f);
+      // The padding past W*H stays 0: the zero pixel. C > 1 adds a vector's width past it, where
+      // the 3-channel warp's 4-float loads end.
+      const size_t extra = C > 1 ? 4 : 0;
+      s->blurred[t].assign(lg.padded() * C + extra, 0.f);
+      s->acc[t].assign(lg.padded() * C + extra, 0.f);
+      if (!kernels_[t].direct) s->corr[t].assign(static_cast<size_t>(lg.width) * lg.height * C, 0.f);
     }
     return s;
   }
@@ -871,6 +1101,86 @@ class FastModel final : public ForwardModel {
     return v;
   }
 #endif
+  // One view's warp over rows [r0, r1) of family f for C interleaved channels:
+  // y[r C + c] = sum over layers, in layer order, of the bilinear sample of channel c of the view's
+  // blurred layer (the operations of the C = 1 path, channel by channel).
+  void warp_view_channels(size_t f, int v, const Scratch& sc, std::int64_t r0, std::int64_t r1, int C, float* y) const {
+    const std::int64_t L = num_layers(), R = rows_per_view();
+    float* yv = y + view_offset(v) * C;
+    const float* img[kMaxFusedLayers];
+    const std::int32_t* idx[kMaxFusedLayers];
+    const float *fxs[kMaxFusedLayers], *fys[kMaxFusedLayers];
+    std::int32_t sx[kMaxFusedLayers], sy[kMaxFusedLayers];
+    for (std::int64_t j0 = 0; j0 < L; j0 += kMaxFusedLayers) {
+      const std::int64_t nl = std::min(L - j0, kMaxFusedLayers);
+      for (std::int64_t k = 0; k < nl; ++k) {
+        const std::int64_t j = j0 + k;
+        const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
+        img[k] = sc.blurred[static_cast<size_t>(view_group_[v] * L + j)].data();
+        idx[k] = tap_index_.data() + base, fxs[k] = tap_fx_.data() + base, fys[k] = tap_fy_.data() + base;
+        sx[k] = layers_[static_cast<size_t>(j)].step_x * C, sy[k] = layers_[static_cast<size_t>(j)].step_y * C;
+      }
+#ifdef __AVX2__
+      if (C == 3) {
+        // A pixel's 3 channels in one 4-float register (the fourth lane reads the next pixel and is
+        // never stored: the next row overwrites it, and the block's last row stores 3 floats).
+        for (std::int64_t r = r0; r < r1; ++r) {
+          __m128 acc = sample3(img[0], idx[0][r], sx[0], sy[0], fxs[0][r], fys[0][r]);
+          for (std::int64_t k = 1; k < nl; ++k) acc = _mm_add_ps(acc, sample3(img[k], idx[k][r], sx[k], sy[k], fxs[k][r], fys[k][r]));
+          float* out = yv + r * 3;
+          if (j0 > 0) acc = _mm_add_ps(acc, _mm_setr_ps(out[0], out[1], out[2], 0.f));
+          if (r + 1 < r1) {
+            _mm_storeu_ps(out, acc);
+          } else {
+            _mm_storel_pi(reinterpret_cast<__m64*>(out), acc);
+            _mm_store_ss(out + 2, _mm_movehl_ps(acc, acc));
+          }
+        }
+        continue;
+      }
+#endif
+      for (std::int64_t r = r0; r < r1; ++r)
+        for (int c = 0; c < C; ++c) {
+          float acc = j0 > 0 ? yv[r * C + c] : 0.f;
+          for (std::int64_t k = 0; k < nl; ++k) {
+            const float s = sample(img[k] + static_cast<std::int64_t>(idx[k][r]) * C + c, 0, sx[k], sy[k], fxs[k][r], fys[k][r]);
+            acc = (k == 0 && j0 == 0) ? s : acc + s;
+          }
+          yv[r * C + c] = acc;
+        }
+    }
+  }
+#ifdef __AVX2__
+  // sample() of the 3 channels of a pixel at once (the fourth lane: don't care).
+  static __m128 sample3(const float* img, std::int32_t index, std::int32_t sx3, std::int32_t sy3, float fx, float fy) {
+    const float* p = img + static_cast<std::int64_t>(index) * 3;
+    const __m128 p00 = _mm_loadu_ps(p), p01 = _mm_loadu_ps(p + sx3), p10 = _mm_loadu_ps(p + sy3),
+                 p11 = _mm_loadu_ps(p + sy3 + sx3);
+    const __m128 vx = _mm_set1_ps(fx), vy = _mm_set1_ps(fy);
+    const __m128 top = _mm_fmadd_ps(vx, _mm_sub_ps(p01, p00), p00);
+    const __m128 bot = _mm_fmadd_ps(vx, _mm_sub_ps(p11, p10), p10);
+    return _mm_fmadd_ps(vy, _mm_sub_ps(bot, top), top);
+  }
+#endif
+  // One view's splat of kC interleaved channels into a (group, layer) image, rows in order: the
+  // weights of a tap are computed once for its kC values.
+  template <int kC>
+  static void splat_view_channels(float* img, const std::int32_t* idx, const float* fx, const float* fy, std::int64_t R,
+                                  std::int32_t sx, std::int32_t sy, const float* yv) {
+    const std::int64_t sxc = static_cast<std::int64_t>(sx) * kC, syc = static_cast<std::int64_t>(sy) * kC;
+    for (std::int64_t r = 0; r < R; ++r) {
+      const float tx = fx[r], ty = fy[r];
+      const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
+      float* p = img + static_cast<std::int64_t>(idx[r]) * kC;
+      const float* value = yv + r * kC;
+      for (int c = 0; c < kC; ++c) {
+        p[c] += w00 * value[c];
+        p[sxc + c] += w01 * value[c];
+        p[syc + c] += w10 * value[c];
+        p[syc + sxc + c] += w11 * value[c];
+      }
+    }
+  }
   static void splat(float* img, std::int32_t index, std::int32_t sx, std::int32_t sy, float fx, float fy, float value) {
     float* p = img + index;
     const float w00 = (1 - fx) * (1 - fy), w01 = fx * (1 - fy), w10 = (1 - fx) * fy, w11 = fx * fy;
@@ -884,9 +1194,14 @@ class FastModel final : public ForwardModel {
   // sum_k w_k src(row + dr_k, c + dc_k) for c in the span, src zero beyond the layer's border. Each
   // output pixel sums the taps in list order, whichever branch computes it (so the bits do not
   // depend on where a span starts); the interior takes 32 columns at a time in registers.
+  //
+  // With C interleaved channels a row is W * C floats and a tap's column offset dc is dc * C floats:
+  // the same loops over elements instead of pixels (the span becomes [lo C, hi C + C - 1]), and
+  // each element still sums the taps in list order, so channel c gets the bits of a C = 1 call.
   static void correlate_span(const float* src, const LayerGeometry& lg, const std::vector<KernelTap>& taps, int row,
-                             RowSpan span, float* out, bool accumulate) {
-    const int W = lg.width;
+                             RowSpan pixel_span, float* out, bool accumulate, int C) {
+    const int W = lg.width * C;
+    const RowSpan span{pixel_span.lo * C, pixel_span.hi * C + C - 1};
     // The taps whose source row exists, with that row; and how far they reach sideways.
     const float* ptr[detail::kFastModelMaxDirectTaps];
     float wt[detail::kFastModelMaxDirectTaps];
@@ -897,8 +1212,8 @@ class FastModel final : public ForwardModel {
       if (sr < 0 || sr >= lg.height) continue;
       ptr[n] = src + static_cast<std::int64_t>(sr) * W;
       wt[n] = kt.w;
-      dcs[n] = kt.dc;
-      reach_left = std::max(reach_left, -kt.dc), reach_right = std::max(reach_right, kt.dc);
+      dcs[n] = kt.dc * C;
+      reach_left = std::max(reach_left, -dcs[n]), reach_right = std::max(reach_right, dcs[n]);
       ++n;
     }
     auto store = [&](int c, float v) { out[c] = accumulate ? out[c] + v : v; };
@@ -939,9 +1254,10 @@ class FastModel final : public ForwardModel {
   }
 
   // The whole layer through cv::filter2D (large kernels: OpenCV takes a DFT), zero borders.
-  static void blur_whole(const float* src, float* out, const LayerGeometry& lg, const FastKernel& k, bool adjoint) {
-    const cv::Mat s(lg.height, lg.width, CV_32FC1, const_cast<float*>(src));
-    cv::Mat o(lg.height, lg.width, CV_32FC1, out);
+  // C interleaved channels: a C-channel image, which filter2D blurs channel by channel.
+  static void blur_whole(const float* src, float* out, const LayerGeometry& lg, const FastKernel& k, bool adjoint, int C) {
+    const cv::Mat s(lg.height, lg.width, CV_32FC(C), const_cast<float*>(src));
+    cv::Mat o(lg.height, lg.width, CV_32FC(C), out);
     cv::Mat kernel = k.dense;
     if (adjoint) cv::flip(k.dense, kernel, -1);
     cv::filter2D(s, o, CV_32F, kernel, cv::Point(-1, -1), 0, cv::BORDER_CONSTANT);

@@ -2,7 +2,7 @@
 // for the exact model (the ray-approximated PSF, optics.md) and the fast one (a disk blur per layer and
 // focus, then a homography warp per layer and gaze along the chief ray).
 //
-// Buffers are single-channel float. x holds the layers one after another (layer j at
+// Buffers are single-channel float (apply_channels/adjoint_channels: C channels interleaved). x holds the layers one after another (layer j at
 // layer_offset(j), row-major in its own sampling). y holds, view after view, only the kept retinal
 // rows of each view (the "squeezed" projection: step weights drop zero-weight rows).
 #pragma once
@@ -67,6 +67,13 @@ class ForwardModel {
   virtual void apply(const float* x, float* y) const = 0;
   // x = P^T y (overwrites x).
   virtual void adjoint(const float* y, float* x) const = 0;
+  // The same products over C channels at once, interleaved pixel-major: x[i * C + c] (i < cols()),
+  // y[r * C + c] (r < rows()). Channel c of the result equals apply/adjoint of channel c alone, to
+  // float rounding. Models that share their geometry across channels override these to load it
+  // once for all C values; the default de-interleaves and calls apply/adjoint per channel. C = 1 is
+  // apply/adjoint itself. C must be >= 1.
+  virtual void apply_channels(const float* x, float* y, int C) const;
+  virtual void adjoint_channels(const float* y, float* x, int C) const;
   // What SART needs: P 1 and P^T w (w = per-row weights, or all ones when null).
   virtual std::vector<float> row_sums() const;
   virtual std::vector<float> column_sums(const float* row_weights) const;

@@ -348,25 +348,214 @@ Result<std::unique_ptr<Solver>> Solver::create(const ProblemSpec& spec, const So
 
 namespace {
 
-// Sums term(i) over [0, n) in fixed chunks added in chunk order, so the bits are the same whatever
-// the thread count (an OpenMP reduction adds the threads' partial sums in the order they arrive).
-template <typename Term>
-double ordered_sum(std::int64_t n, Term&& term) {
+// Copies interleaved C-channel layer images to x (x[(layer_offset + pixel) * C + c]) or back.
+void copy_layers(std::vector<cv::Mat>& layers, const optics::LayerStack& stack, int C, float* x, bool to_x) {
+  std::int64_t off = 0;
+  for (size_t j = 0; j < layers.size(); ++j) {
+    cv::Mat& m = layers[j];
+    const int nc = m.channels();
+    for (int r = 0; r < m.rows; ++r) {
+      float* xr = x + (off + static_cast<std::int64_t>(r) * m.cols) * C;
+      float* row = m.ptr<float>(r);
+      if (nc == C) {
+        const size_t n = static_cast<size_t>(m.cols) * C;
+        if (to_x) std::copy(row, row + n, xr);
+        else std::copy(xr, xr + n, row);
+        continue;
+      }
+      // A start with other channels than the scene (pack_channel's rule: the last one repeats).
+      for (int k = 0; k < m.cols; ++k)
+        for (int c = 0; c < C; ++c) {
+          if (to_x) xr[k * C + c] = row[k * nc + std::min(c, nc - 1)];
+          else if (c < nc) row[k * nc + c] = xr[k * C + c];
+        }
+    }
+    off += stack.layers[j].sampling.pixel_count();
+  }
+}
+
+// Sums term(i, acc) over i in [0, n) for each of C channels (term adds channel c's share to acc[c])
+// in fixed chunks added in chunk order, so the bits are the same whatever the thread count (an
+// OpenMP reduction adds the threads' partial sums in the order they arrive).
+template <int kC, typename Term>
+std::vector<double> ordered_sums(std::int64_t n, int C, Term&& term) {
+  const int nc = kC > 0 ? kC : C;
   constexpr std::int64_t kChunk = 16384;
   const std::int64_t chunks = (n + kChunk - 1) / kChunk;
-  std::vector<double> partial(static_cast<size_t>(chunks), 0.0);
+  std::vector<double> partial(static_cast<size_t>(chunks * nc), 0.0);
 #pragma omp parallel for schedule(static) if (n > 32768)
-  for (std::int64_t c = 0; c < chunks; ++c) {
-    double acc = 0;
-    const std::int64_t end = std::min(n, (c + 1) * kChunk);
-    for (std::int64_t i = c * kChunk; i < end; ++i) acc += term(i);
-    partial[static_cast<size_t>(c)] = acc;
+  for (std::int64_t k = 0; k < chunks; ++k) {
+    double* acc = partial.data() + k * nc;
+    const std::int64_t end = std::min(n, (k + 1) * kChunk);
+    for (std::int64_t i = k * kChunk; i < end; ++i) term(i, acc);
   }
-  double total = 0;
-  for (double p : partial) total += p;
+  std::vector<double> total(static_cast<size_t>(nc), 0.0);
+  for (std::int64_t k = 0; k < chunks; ++k)
+    for (int c = 0; c < nc; ++c) total[c] += partial[static_cast<size_t>(k * nc + c)];
   return total;
 }
 
+// What the iterations of one solve read: the model, the targets and SART's scalings.
+struct IterationProblem {
+  const ForwardModel* model = nullptr;
+  int channels = 1;
+  const float* targets = nullptr;  // b[r * C + c]
+  const float* row_weights = nullptr;
+  const float* inv_row_sums = nullptr;
+  const float* col_steps = nullptr;
+  double weight_total = 1;
+  const SolveOptions* options = nullptr;
+};
+
+// One channel's course through the iterations.
+struct ChannelOutcome {
+  std::vector<double> history;
+  int iterations = 0;
+  Termination termination = Termination::kIterationLimit;
+};
+
+// SART or FISTA over all C channels at once on interleaved layers x[i * C + c]: one batched apply
+// and one batched adjoint per iteration serve every channel. Each channel keeps its own course: its
+// own prior (x0), tolerance stop (a converged channel stops changing while the others go on) and
+// FISTA momentum; a cancel ends all. kC: the channel count at compile time (0: C at run time).
+template <int kC>
+std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, std::vector<float>& x) {
+  const ForwardModel& P = *pb.model;
+  const SolveOptions& o = *pb.options;
+  const int C = kC > 0 ? kC : pb.channels;
+  const std::int64_t rows = P.rows(), cols = P.cols();
+  const float* b = pb.targets;
+  const float* wr = pb.row_weights;
+  const float* irs = pb.inv_row_sums;
+  const float* ics = pb.col_steps;
+  const float lambda = static_cast<float>(o.relaxation);
+  // With a prior the correction gains mu (l0 - l), l0 the start of the channel.
+  const float mu = static_cast<float>(o.prior_weight);
+  std::vector<float> x0;
+  if (mu > 0) x0 = x;
+  // res holds P z, then in place the scaled residual SART's adjoint takes: one pass over the rows
+  // per iteration instead of three (the rows outnumber the layer pixels 7 to 1 in the offline case).
+  std::vector<float> res(static_cast<size_t>(rows * C)), grad(static_cast<size_t>(cols * C)), prev, extr;
+  std::vector<ChannelOutcome> out(static_cast<size_t>(C));
+  std::vector<char> active(static_cast<size_t>(C), 1);
+  int n_active = C;
+  auto freeze = [&](int c, int iterations, Termination t) {
+    out[c].iterations = iterations;
+    out[c].termination = t;
+    active[c] = 0;
+    --n_active;
+  };
+  // residual(z): res = W M (b - P z), SART's scaled residual; returns per channel the weighted RMS
+  // of b - P z (summed in fixed chunks: the same bits for any thread count).
+  auto residual = [&](const std::vector<float>& z) {
+    P.apply_channels(z.data(), res.data(), C);
+    std::vector<double> acc = ordered_sums<kC>(rows, C, [&](std::int64_t i, double* a) {
+      const float s = wr[i] * irs[i];
+      for (int c = 0; c < C; ++c) {
+        const std::int64_t e = i * C + c;
+        const float r = b[e] - res[e];
+        res[e] = r * s;
+        a[c] += static_cast<double>(wr[i]) * r * r;
+      }
+    });
+    for (double& v : acc) v = std::sqrt(v / pb.weight_total);
+    return acc;
+  };
+  // SART's correction direction at z for channel c, from grad = P^T res: D (P^T res + mu (x0 - z)).
+  auto direction = [&](std::int64_t e, std::int64_t i, const std::vector<float>& z) {
+    return mu > 0 ? (grad[e] + mu * (x0[e] - z[e])) * ics[i] : grad[e] * ics[i];
+  };
+
+  std::vector<double> rms = residual(x);
+  for (int c = 0; c < C; ++c) out[c].history.push_back(rms[c]);
+  int it = 0;
+  if (o.solver == SolverKind::kSart) {
+    for (; it < o.iterations && n_active > 0; ++it) {
+      if (o.cancel && o.cancel()) {
+        for (int c = 0; c < C; ++c)
+          if (active[c]) freeze(c, it, Termination::kCancelled);
+        break;
+      }
+      P.adjoint_channels(res.data(), grad.data(), C);
+      // The correction and the clamped step in one pass over the columns.
+#pragma omp parallel for if (cols > 32768)
+      for (std::int64_t i = 0; i < cols; ++i)
+        for (int c = 0; c < C; ++c) {
+          const std::int64_t e = i * C + c;
+          if (active[c]) x[e] = std::clamp(x[e] + lambda * direction(e, i, x), 0.f, 1.f);
+        }
+      const std::vector<double> next = residual(x);
+      for (int c = 0; c < C; ++c) {
+        if (!active[c]) continue;
+        out[c].history.push_back(next[c]);
+        const bool flat = o.tolerance > 0 && rms[c] > 0 && (rms[c] - next[c]) / rms[c] < o.tolerance && next[c] <= rms[c];
+        rms[c] = next[c];
+        if (flat || rms[c] == 0) freeze(c, it + 1, Termination::kConverged);
+      }
+    }
+  } else {
+    // FISTA on SART's weighted objective with SART's diagonal preconditioner (step lambda <= 1 is
+    // within the Lipschitz bound), with gradient-based adaptive restart. One apply and one adjoint
+    // per iteration, as SART: the residual taken is the extrapolated point's (the history holds
+    // those), and x's own residual is computed once at the end.
+    prev = x;
+    extr = x;
+    std::vector<double> t(static_cast<size_t>(C), 1.0), tn(static_cast<size_t>(C));
+    std::vector<float> beta(static_cast<size_t>(C));
+    for (; it < o.iterations && n_active > 0; ++it) {
+      if (o.cancel && o.cancel()) {
+        for (int c = 0; c < C; ++c)
+          if (active[c]) freeze(c, it, Termination::kCancelled);
+        break;
+      }
+      if (it > 0) {
+        const std::vector<double> ry = residual(extr);
+        for (int c = 0; c < C; ++c) {
+          if (!active[c]) continue;
+          const bool flat = o.tolerance > 0 && rms[c] > 0 && std::abs(rms[c] - ry[c]) / rms[c] < o.tolerance;
+          out[c].history.push_back(ry[c]);
+          rms[c] = ry[c];
+          if (flat || ry[c] == 0) freeze(c, it, Termination::kConverged);
+        }
+        if (n_active == 0) break;
+      }
+      P.adjoint_channels(res.data(), grad.data(), C);
+      const std::vector<double> restart_dot = ordered_sums<kC>(cols, C, [&](std::int64_t i, double* a) {
+        for (int c = 0; c < C; ++c) {
+          if (!active[c]) continue;
+          const std::int64_t e = i * C + c;
+          const float xn = std::clamp(extr[e] + lambda * direction(e, i, extr), 0.f, 1.f);
+          x[e] = xn;
+          a[c] += ics[i] > 0 ? static_cast<double>(extr[e] - xn) * (xn - prev[e]) / ics[i] : 0.0;
+        }
+      });
+      for (int c = 0; c < C; ++c) {
+        tn[c] = (1 + std::sqrt(1 + 4 * t[c] * t[c])) / 2;
+        if (restart_dot[c] > 0) tn[c] = 1, t[c] = 1;
+        beta[c] = static_cast<float>((t[c] - 1) / tn[c]);
+      }
+#pragma omp parallel for if (cols > 32768)
+      for (std::int64_t i = 0; i < cols; ++i)
+        for (int c = 0; c < C; ++c) {
+          const std::int64_t e = i * C + c;
+          if (!active[c]) continue;
+          extr[e] = std::clamp(x[e] + beta[c] * (x[e] - prev[e]), 0.f, 1.f);
+          prev[e] = x[e];
+        }
+      for (int c = 0; c < C; ++c)
+        if (active[c]) t[c] = tn[c];
+    }
+  }
+  for (int c = 0; c < C; ++c)
+    if (active[c]) out[c].iterations = it;  // the iteration limit
+  if (o.solver == SolverKind::kFista &&
+      std::any_of(out.begin(), out.end(), [](const ChannelOutcome& ch) { return ch.iterations > 0; })) {
+    const std::vector<double> last = residual(x);
+    for (int c = 0; c < C; ++c)
+      if (out[c].iterations > 0) out[c].history.push_back(last[c]);
+  }
+  return out;
+}
 }  // namespace
 
 Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>* warm_start) {
@@ -441,121 +630,37 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   sum.setup_s = im.setup_s + (now_s() - t0);
   const double t_iter = now_s();
 
-  // res holds P z, then in place the scaled residual SART's adjoint takes: one pass over the rows
-  // per iteration instead of three (the rows outnumber the layer pixels 7 to 1 in the offline case).
-  std::vector<float> x(static_cast<size_t>(cols)), res(static_cast<size_t>(rows)),
-      grad(static_cast<size_t>(cols)), prev, extr;
-  const float lambda = static_cast<float>(o.relaxation);
-  const auto& wr = im.row_weights;
-  const auto& irs = im.inv_row_sums;
-  const auto& ics = im.col_steps;
-  // With a prior the correction gains mu (l0 - l), l0 the start of the channel.
-  const float mu = static_cast<float>(o.prior_weight);
-  std::vector<float> x0;
-  int iterations_run = 0;
-  Termination termination = Termination::kIterationLimit;
-  for (int c = 0; c < channels; ++c) {
-    detail::pack_channel(layers, c, spec.stack, x.data());
-    if (mu > 0) x0 = x;
-    const float* b = targets.data() + static_cast<size_t>(c) * rows;
-    // residual(z): res = W M (b - P z), SART's scaled residual; returns the weighted RMS of b - P z
-    // (summed in fixed chunks: the same bits for any thread count).
-    auto residual = [&](const std::vector<float>& z) {
-      P.apply(z.data(), res.data());
-      const double acc = ordered_sum(rows, [&](std::int64_t i) {
-        const float r = b[i] - res[i];
-        res[i] = r * (wr[i] * irs[i]);
-        return static_cast<double>(wr[i]) * r * r;
-      });
-      return std::sqrt(acc / im.weight_total);
-    };
-    // grad = D (P^T res + mu (x0 - z)): SART's correction direction at z (mu = 0: no prior).
-    auto correction = [&](const std::vector<float>& z) {
-      P.adjoint(res.data(), grad.data());
-      if (mu > 0) {
-#pragma omp parallel for if (cols > 32768)
-        for (std::int64_t i = 0; i < cols; ++i) grad[i] = (grad[i] + mu * (x0[i] - z[i])) * ics[i];
-      } else {
-#pragma omp parallel for if (cols > 32768)
-        for (std::int64_t i = 0; i < cols; ++i) grad[i] *= ics[i];
-      }
-    };
-    std::vector<double> history;
-    double rms = residual(x);
-    history.push_back(rms);
-    int it = 0;
-    Termination term = Termination::kIterationLimit;
-    if (o.solver == SolverKind::kSart) {
-      for (; it < o.iterations; ++it) {
-        if (o.cancel && o.cancel()) {
-          term = Termination::kCancelled;
-          break;
-        }
-        correction(x);
-#pragma omp parallel for if (cols > 32768)
-        for (std::int64_t i = 0; i < cols; ++i) x[i] = std::clamp(x[i] + lambda * grad[i], 0.f, 1.f);
-        const double next = residual(x);
-        history.push_back(next);
-        const bool flat = o.tolerance > 0 && rms > 0 && (rms - next) / rms < o.tolerance && next <= rms;
-        rms = next;
-        if (flat || rms == 0) {
-          ++it;
-          term = Termination::kConverged;
-          break;
-        }
-      }
-    } else {
-      // FISTA on SART's weighted objective with SART's diagonal preconditioner (step lambda <= 1 is
-      // within the Lipschitz bound), with gradient-based adaptive restart. One apply and one adjoint
-      // per iteration, as SART: the residual taken is the extrapolated point's (the history holds
-      // those), and x's own residual is computed once at the end.
-      prev = x;
-      extr = x;
-      double t = 1;
-      for (; it < o.iterations; ++it) {
-        if (o.cancel && o.cancel()) {
-          term = Termination::kCancelled;
-          break;
-        }
-        if (it > 0) {
-          const double ry = residual(extr);
-          const bool flat = o.tolerance > 0 && rms > 0 && std::abs(rms - ry) / rms < o.tolerance;
-          history.push_back(ry);
-          rms = ry;
-          if (flat || ry == 0) {
-            term = Termination::kConverged;
-            break;
-          }
-        }
-        correction(extr);
-        const double restart_dot = ordered_sum(cols, [&](std::int64_t i) {
-          const float xn = std::clamp(extr[i] + lambda * grad[i], 0.f, 1.f);
-          x[i] = xn;
-          return ics[i] > 0 ? static_cast<double>(extr[i] - xn) * (xn - prev[i]) / ics[i] : 0.0;
-        });
-        double tn = (1 + std::sqrt(1 + 4 * t * t)) / 2;
-        if (restart_dot > 0) tn = 1, t = 1;
-        const float beta = static_cast<float>((t - 1) / tn);
-#pragma omp parallel for if (cols > 32768)
-        for (std::int64_t i = 0; i < cols; ++i) {
-          extr[i] = std::clamp(x[i] + beta * (x[i] - prev[i]), 0.f, 1.f);
-          prev[i] = x[i];
-        }
-        t = tn;
-      }
-      if (it > 0) history.push_back(residual(x));
-    }
-    detail::unpack_channel(x.data(), c, spec.stack, layers);
-    if (c == 0) {
-      sum.residual_history = history;
-      iterations_run = it;
-      termination = term;
-    }
-    if (term == Termination::kCancelled) {
-      termination = term;
-      break;
-    }
+  // All channels at once: x and the targets interleaved (x[i * C + c], b[r * C + c]); the targets
+  // are rendered planar (targets[c * rows + r]) and transposed once here.
+  const int C = channels;
+  std::vector<float> x(static_cast<size_t>(cols) * C), interleaved;
+  if (C == 1) {
+    detail::pack_channel(layers, 0, spec.stack, x.data());
+  } else {
+    interleaved.resize(targets.size());
+    for (std::int64_t r = 0; r < rows; ++r)
+      for (int c = 0; c < C; ++c) interleaved[static_cast<size_t>(r * C + c)] = targets[static_cast<size_t>(c * rows + r)];
+    copy_layers(layers, spec.stack, C, x.data(), /*to_x=*/true);
   }
+  IterationProblem pb;
+  pb.model = &P;
+  pb.channels = C;
+  pb.targets = C == 1 ? targets.data() : interleaved.data();
+  pb.row_weights = im.row_weights.data();
+  pb.inv_row_sums = im.inv_row_sums.data();
+  pb.col_steps = im.col_steps.data();
+  pb.weight_total = im.weight_total;
+  pb.options = &o;
+  const std::vector<ChannelOutcome> outcome =
+      C == 1 ? iterate_channels<1>(pb, x) : (C == 3 ? iterate_channels<3>(pb, x) : iterate_channels<0>(pb, x));
+  if (C == 1) detail::unpack_channel(x.data(), 0, spec.stack, layers);
+  else copy_layers(layers, spec.stack, C, x.data(), /*to_x=*/false);
+  // Reported as for one channel: channel 0's course; a cancel ends every channel.
+  sum.residual_history = outcome[0].history;
+  const int iterations_run = outcome[0].iterations;
+  Termination termination = outcome[0].termination;
+  for (const ChannelOutcome& ch : outcome)
+    if (ch.termination == Termination::kCancelled) termination = Termination::kCancelled;
   sum.iterations = iterations_run;
   sum.termination = termination;
   sum.solve_s = now_s() - t_iter;
