@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstring>
 #include <numeric>
 
 #include <opencv2/imgproc.hpp>
@@ -27,14 +28,36 @@ std::vector<cv::Mat> target_channels(const cv::Mat& color, int channels) {
 
 bool all_transparent(const ScenePlane& p) { return !p.alpha.empty() && cv::countNonZero(p.alpha > 0) == 0; }
 
-// Pixels where two same-sized images differ in any channel, as 0/255.
-cv::Mat differing(const cv::Mat& a, const cv::Mat& b) {
-  cv::Mat ne;
-  cv::compare(a.reshape(1, a.rows), b.reshape(1, b.rows), ne, cv::CMP_NE);
-  if (a.channels() == 1) return ne;
-  cv::Mat per_pixel;
-  cv::reduce(ne.reshape(a.channels(), a.rows).reshape(1, a.rows * a.cols), per_pixel, 1, cv::REDUCE_MAX);
-  return per_pixel.reshape(1, a.rows);
+// Sets mask(r, c) to 1 where `now` differs from `before` in any channel (mask: CV_8UC1, the
+// image's size, or'ed into), counting the pixels it newly set, and whether any value of `now` is
+// positive (`any_positive`, optional); returns false when a value of `now` lies outside [0, 1] or
+// is NaN. One pass over both images: cheaper than validate()'s range checks
+// and a compare, and what an incremental frame needs of them (its structure was validated before).
+bool mark_changes(const cv::Mat& now, const cv::Mat& before, cv::Mat& mask, std::int64_t* count, bool* any_positive) {
+  const int ch = now.channels(), n = now.cols * ch;
+  bool in_range = true, positive = false;
+  for (int r = 0; r < now.rows; ++r) {
+    const float* a = now.ptr<float>(r);
+    const float* b = before.ptr<float>(r);
+    // Branch-free over the row (it vectorizes): NaN fails v >= 0.
+    int bad = 0, pos = 0;
+    for (int i = 0; i < n; ++i) {
+      const float v = a[i];
+      bad |= static_cast<int>(!(v >= 0.f)) | static_cast<int>(v > 1.f);
+      pos |= static_cast<int>(v > 0.f);
+    }
+    in_range = in_range && bad == 0;
+    positive = positive || pos != 0;
+    if (std::memcmp(a, b, static_cast<size_t>(n) * sizeof(float)) == 0) continue;  // a row without changes
+    std::uint8_t* m = mask.ptr<std::uint8_t>(r);
+    for (int c = 0; c < now.cols; ++c) {
+      bool d = false;
+      for (int k = 0; k < ch; ++k) d |= a[c * ch + k] != b[c * ch + k];
+      if (d && !m[c]) m[c] = 1, ++*count;
+    }
+  }
+  if (any_positive) *any_positive = positive;
+  return in_range;
 }
 
 // Front-to-back compositing, one step: a plane adds its premultiplied colour times what the planes
@@ -77,6 +100,14 @@ Status validate(const FastTargetGeometry& g) {
       return InvalidArgument("fast targets: pixels must be strictly ascending (pixels[" + std::to_string(i) + "])");
   }
   return Status::Ok();
+}
+
+std::uint64_t FastTargetRenderer::history_bytes(const Scene& scene, int channels) const {
+  std::uint64_t bytes = 0;
+  for (const ScenePlane& p : scene.planes)
+    bytes += static_cast<std::uint64_t>(rows()) * static_cast<std::uint64_t>(channels + 1) * sizeof(float) + p.color.total() * p.color.elemSize() +
+             p.alpha.total() * p.alpha.elemSize();
+  return bytes;
 }
 
 Result<std::unique_ptr<FastTargetRenderer>> FastTargetRenderer::create(FastTargetGeometry geometry) {
@@ -293,7 +324,6 @@ Result<std::vector<float>> FastTargetRenderer::render_once(const Scene& scene, F
 Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int channels) {
   const double t0 = now_s();
   if (channels != 1 && channels != 3) return InvalidArgument("fast targets: channels must be 1 or 3, got " + std::to_string(channels));
-  FRO_RETURN_IF_ERROR(validate(scene));
   auto finish = [&](Result<FastTargetReport> r) -> Result<FastTargetReport> {
     if (!r.ok()) {
       reset();  // a half-updated frame is not a base for the next one
@@ -318,9 +348,24 @@ Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int chan
     else if (p.color.cols != st.sampling.width || p.color.rows != st.sampling.height) reason = name + "size changed";
     else if (fov.first != st.sampling.fov_x_deg || fov.second != st.sampling.fov_y_deg) reason = name + "field of view changed";
     else if (p.color.channels() != st.color_channels) reason = name + "channel count changed";
+    else if (p.color.type() != st.color.type() || (!p.alpha.empty() && (p.alpha.type() != CV_32FC1 || p.alpha.size() != p.color.size())))
+      reason = name + "image type changed";
     else if (p.alpha.empty() != !st.has_alpha) reason = name + "alpha appeared or went";
   }
-  if (!reason.empty()) return finish(render_full(scene, channels, std::move(reason)));
+  if (!reason.empty()) {
+    FRO_RETURN_IF_ERROR(validate(scene));
+    const std::uint64_t history = history_bytes(scene, channels);
+    if (history > geometry_.max_history_bytes) {
+      // Too much to keep: this frame in full, plane by plane, and the next one too.
+      track_changes_ = false;
+      Result<FastTargetReport> r = render_full(scene, channels, reason + "; keeping the frame would take " + std::to_string(history >> 20) +
+                                                                    " MiB, over max_history_bytes: every frame renders in full");
+      track_changes_ = true;
+      channels_ = 0;
+      return finish(std::move(r));
+    }
+    return finish(render_full(scene, channels, std::move(reason)));
+  }
 
   FastTargetReport rep;
   rep.full = false;
@@ -329,22 +374,39 @@ Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int chan
   rep.tiles_total = static_cast<std::int64_t>(T * geometry_.views.size());
   rep.rows_total = rows();
   std::vector<char> tile_dirty(F * T, 0);  // [family * T + tile]: composite again
+  // First what changed, for every plane, touching nothing: a refused frame leaves the base intact.
+  struct Change {
+    bool skip = true, toggled = false, now_empty = false;
+    cv::Mat mask;  // CV_8UC1: 1 where the pixel changed
+  };
+  std::vector<Change> changes(scene.planes.size());
   for (size_t i = 0; i < scene.planes.size(); ++i) {
     const ScenePlane& p = scene.planes[i];
-    PlaneState& st = planes_[i];
-    const bool now_empty = all_transparent(p);
-    if (st.empty && now_empty) continue;  // contributes nothing either way
-    const bool toggled = st.empty != now_empty;
-    cv::Mat changed;
-    if (!toggled) {
-      changed = differing(p.color, st.color);
-      if (st.has_alpha) changed |= differing(p.alpha, st.alpha);
-      if (cv::countNonZero(changed) == 0) continue;
+    const PlaneState& st = planes_[i];
+    Change& ch = changes[i];
+    ch.mask = cv::Mat(p.color.size(), CV_8UC1, cv::Scalar(0));
+    std::int64_t changed_pixels = 0;
+    bool any_alpha = !st.has_alpha;
+    bool in_range = mark_changes(p.color, st.color, ch.mask, &changed_pixels, nullptr);
+    if (st.has_alpha) in_range = mark_changes(p.alpha, st.alpha, ch.mask, &changed_pixels, &any_alpha) && in_range;
+    if (!in_range) {  // validate() names the plane and the values
+      const Status v = validate(scene);
+      return v.ok() ? InternalError("fast targets: a value outside [0, 1] that validate() accepts") : v;
     }
+    ch.now_empty = !any_alpha;
+    ch.toggled = st.empty != ch.now_empty;
+    ch.skip = (st.empty && ch.now_empty) || (!ch.toggled && changed_pixels == 0);  // empty both times: nothing either way
+  }
+  for (size_t i = 0; i < scene.planes.size(); ++i) {
+    if (changes[i].skip) continue;
+    const ScenePlane& p = scene.planes[i];
+    PlaneState& st = planes_[i];
+    const bool toggled = changes[i].toggled, now_empty = changes[i].now_empty;
+    const cv::Mat& changed = changes[i].mask;
     ++rep.planes_changed;
     // Which tiles read a changed pixel through the blur (an integral image answers per box).
     cv::Mat integral;
-    if (!toggled) cv::integral(changed / 255, integral, CV_32S);
+    if (!toggled) cv::integral(changed, integral, CV_32S);
     auto box_changed = [&](const Box& b) {
       if (b.empty()) return false;
       if (toggled) return true;
@@ -364,8 +426,8 @@ Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int chan
       std::sort(rows_of_family[f].begin(), rows_of_family[f].end());  // the model keeps ascending pixels
     }
     st.empty = now_empty;
-    st.color = p.color.clone();
-    if (st.has_alpha) st.alpha = p.alpha.clone();
+    p.color.copyTo(st.color);  // into the kept buffers: same size and type
+    if (st.has_alpha) p.alpha.copyTo(st.alpha);
     if (!now_empty) {
       if (toggled) st.seen.clear();  // rows it did not render since it vanished read nothing of it: zero
       const Status s = render_plane(p, channels, &st, &rows_of_family);

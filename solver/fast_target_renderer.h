@@ -47,6 +47,10 @@ struct FastTargetGeometry {
   optics::ImageSampling retina;
   std::vector<std::int32_t> pixels;  // kept retinal pixels of every view, ascending; empty: all
   int tile_size = 16;                // retinal pixels per tile side
+  // What a frame kept for the next may take (each plane's contribution to every row, and its
+  // pixels): a scene that needs more (an RGB-D scene of many slices at a large size) is rendered
+  // in full every frame, and the report says so.
+  std::uint64_t max_history_bytes = std::uint64_t{1} << 30;
 };
 Status validate(const FastTargetGeometry& g);
 
@@ -77,6 +81,8 @@ class FastTargetRenderer {
   const std::vector<float>& targets() const { return targets_; }
   std::int64_t rows_per_view() const { return static_cast<std::int64_t>(pixels_.size()); }
   std::int64_t rows() const { return rows_per_view() * static_cast<std::int64_t>(geometry_.views.size()); }
+  // What keeping `scene` for the next frame takes, with `channels` target channels.
+  std::uint64_t history_bytes(const Scene& scene, int channels) const;
   const FastTargetGeometry& geometry() const { return geometry_; }
 
   // One frame, no stream: what render_scene_targets_fast runs (no change tracking is built and no

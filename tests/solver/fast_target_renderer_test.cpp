@@ -225,6 +225,22 @@ TEST(FastTargetRenderer, RefusesBadInputAndKeepsItsFrame) {
   EXPECT_EQ(rep->tiles_rendered, 0);
 }
 
+TEST(FastTargetRenderer, AFrameTooLargeToKeepRendersInFullEveryTime) {
+  FastTargetGeometry g = geometry(false);
+  g.max_history_bytes = 1024;
+  auto frames = baseline::moving_object_sequence(small_scene_geometry(false), 1.0, 0.4, 0.10, 1.0, 3);
+  ASSERT_TRUE(frames.ok());
+  auto r = make_renderer(g);
+  ASSERT_TRUE(r);
+  for (const Scene& s : *frames) {
+    auto rep = r->render(s, 3);
+    ASSERT_TRUE(rep.ok()) << rep.status().message();
+    EXPECT_TRUE(rep->full);
+    EXPECT_NE(rep->full_reason.find("max_history_bytes"), std::string::npos) << rep->full_reason;
+    EXPECT_TRUE(same_bits(r->targets(), full_render(s, g, 3)));
+  }
+}
+
 TEST(FastTargetRenderer, ReportsAsJson) {
   FastTargetReport rep;
   rep.full = false;
