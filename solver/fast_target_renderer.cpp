@@ -241,23 +241,39 @@ Status FastTargetRenderer::render_plane(const ScenePlane& p, int channels, Plane
 
 // The one compositing both paths run, so that a re-rendered row equals a fully rendered one: front
 // to back, each plane adds its premultiplied colour times what the planes before it let through.
-void FastTargetRenderer::composite_rows(const std::vector<std::int64_t>* global_rows, int channels) {
+void FastTargetRenderer::composite_rows(const std::vector<RowRun>* runs, int channels) {
   const std::int64_t rows = this->rows();
-  const std::int64_t n = global_rows ? static_cast<std::int64_t>(global_rows->size()) : rows;
+  std::vector<RowRun> all;
+  if (!runs) {  // every row, in blocks for the threads
+    for (std::int64_t g = 0; g < rows; g += 4096) all.push_back({g, std::min(rows, g + 4096)});
+    runs = &all;
+  }
   std::vector<const PlaneState*> visible;
   for (size_t i : order_)
     if (!planes_[i].empty) visible.push_back(&planes_[i]);
   float* t = targets_.data();
-#pragma omp parallel for if (n > 65536)
-  for (std::int64_t i = 0; i < n; ++i) {
-    const std::int64_t g = global_rows ? (*global_rows)[static_cast<size_t>(i)] : i;
-    float acc[3] = {0.f, 0.f, 0.f};
-    float transmit = 1.f;
-    for (const PlaneState* pl : visible) {
-      for (int c = 0; c < channels; ++c) acc[c] = add_behind(acc[c], transmit, pl->seen[static_cast<size_t>(1 + c)][static_cast<size_t>(g)]);
-      transmit = let_through(transmit, pl->seen[0][static_cast<size_t>(g)]);
+  const std::int64_t n_runs = static_cast<std::int64_t>(runs->size());
+  // Runs of consecutive rows, a block of them at a time with the planes outer: the inner loops over
+  // rows vectorize, and each row still takes the same steps in the same order.
+  constexpr std::int64_t kBlock = 64;
+#pragma omp parallel for schedule(dynamic, 16) if (n_runs > 64)
+  for (std::int64_t k = 0; k < n_runs; ++k) {
+    const RowRun run = (*runs)[static_cast<size_t>(k)];
+    for (std::int64_t g0 = run.begin; g0 < run.end; g0 += kBlock) {
+      const std::int64_t n = std::min(kBlock, run.end - g0);
+      float acc[3][kBlock] = {}, transmit[kBlock];
+      std::fill(transmit, transmit + n, 1.f);
+      for (const PlaneState* pl : visible) {
+        for (int c = 0; c < channels; ++c) {
+          const float* seen = pl->seen[static_cast<size_t>(1 + c)].data() + g0;
+          for (std::int64_t i = 0; i < n; ++i) acc[c][i] = add_behind(acc[c][i], transmit[i], seen[i]);
+        }
+        const float* alpha_seen = pl->seen[0].data() + g0;
+        for (std::int64_t i = 0; i < n; ++i) transmit[i] = let_through(transmit[i], alpha_seen[i]);
+      }
+      for (int c = 0; c < channels; ++c)
+        for (std::int64_t i = 0; i < n; ++i) t[c * rows + g0 + i] = std::clamp(acc[c][i], 0.f, 1.f);
     }
-    for (int c = 0; c < channels; ++c) t[c * rows + g] = std::clamp(acc[c], 0.f, 1.f);
   }
 }
 
@@ -434,18 +450,24 @@ Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int chan
       if (!s.ok()) return finish(s);
     }
   }
-  std::vector<std::int64_t> global_rows;
+  // The re-rendered tiles' rows of every view, as runs of consecutive rows (a tile's pixels on one
+  // retinal row are consecutive kept pixels).
+  std::vector<RowRun> runs;
   const std::int64_t R = rows_per_view();
   for (size_t f = 0; f < F; ++f)
     for (size_t t = 0; t < T; ++t) {
       if (!tile_dirty[f * T + t]) continue;
       for (int v : families_[f]) {
         ++rep.tiles_rendered;
-        for (std::int64_t i = tiles_[t].begin; i < tiles_[t].end; ++i) global_rows.push_back(v * R + tile_rows_[static_cast<size_t>(i)]);
+        for (std::int64_t i = tiles_[t].begin; i < tiles_[t].end; ++i) {
+          const std::int64_t g = v * R + tile_rows_[static_cast<size_t>(i)];
+          if (!runs.empty() && runs.back().end == g) ++runs.back().end;
+          else runs.push_back({g, g + 1});
+        }
+        rep.rows_rendered += tiles_[t].end - tiles_[t].begin;
       }
     }
-  rep.rows_rendered = static_cast<std::int64_t>(global_rows.size());
-  composite_rows(&global_rows, channels);
+  composite_rows(&runs, channels);
   return finish(rep);
 }
 

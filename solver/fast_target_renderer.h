@@ -118,8 +118,11 @@ class FastTargetRenderer {
   // Renders plane `st` (pixels of `p`) into st->seen at the rows of `rows_of_family` (per family,
   // ascending row indices; empty vectors skip the family), or every row when null.
   Status render_plane(const ScenePlane& p, int channels, PlaneState* st, const std::vector<std::vector<std::int32_t>>* rows_of_family) const;
-  // targets_ at the listed rows (v * R + r), or every row when null, from the planes' seen.
-  void composite_rows(const std::vector<std::int64_t>* global_rows, int channels);
+  struct RowRun {
+    std::int64_t begin = 0, end = 0;  // rows v * R + r, end exclusive
+  };
+  // targets_ at the listed runs of rows, or every row when null, from the planes' seen.
+  void composite_rows(const std::vector<RowRun>* runs, int channels);
   Result<FastTargetReport> render_full(const Scene& scene, int channels, std::string reason);
 
   FastTargetGeometry geometry_;
