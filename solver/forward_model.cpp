@@ -789,6 +789,19 @@ class FastModel final : public ForwardModel {
         const std::int32_t sx = lg.step_x, sy = lg.step_y;
         for (size_t f = 0; C != 1 && f < families_.size(); ++f) {
           const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
+#ifdef __AVX2__
+          if (C == 3 && sx == 1 && families_[f].size() <= kMaxFusedViews) {
+            float* ims[kMaxFusedViews];
+            const float* yvs[kMaxFusedViews];
+            size_t nv = 0;
+            for (int v : families_[f]) {
+              const std::int64_t g = view_group_[v];
+              if (g >= g0 && g < g1) ims[nv] = sc.acc[static_cast<size_t>(g * L + j)].data(), yvs[nv] = y + view_offset(v) * 3, ++nv;
+            }
+            splat_family3(ims, yvs, nv, tap_index_.data() + base, tap_fx_.data() + base, tap_fy_.data() + base, R, sy);
+            continue;
+          }
+#endif
           for (int v : families_[f]) {
             const std::int64_t g = view_group_[v];
             if (g < g0 || g >= g1) continue;
@@ -1160,6 +1173,30 @@ class FastModel final : public ForwardModel {
     const __m128 top = _mm_fmadd_ps(vx, _mm_sub_ps(p01, p00), p00);
     const __m128 bot = _mm_fmadd_ps(vx, _mm_sub_ps(p11, p10), p10);
     return _mm_fmadd_ps(vy, _mm_sub_ps(bot, top), top);
+  }
+#endif
+#ifdef __AVX2__
+  // The splat of 3 interleaved channels for the views of a family (one image each), rows in order
+  // and the views of a row in family order, as the C = 1 path: a tap's two pixels of one layer row
+  // are 6 consecutive floats, one 8-float multiply-add (the last two lanes add 0 to the next
+  // pixel, which this thread owns). Needs sx == 1.
+  static void splat_family3(float* const* ims, const float* const* yvs, size_t nv, const std::int32_t* idx, const float* fx,
+                            const float* fy, std::int64_t R, std::int32_t sy) {
+    const std::int64_t syc = static_cast<std::int64_t>(sy) * 3;
+    for (std::int64_t r = 0; r < R; ++r) {
+      const float tx = fx[r], ty = fy[r];
+      const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
+      const __m256 top = _mm256_setr_ps(w00, w00, w00, w01, w01, w01, 0.f, 0.f);
+      const __m256 bot = _mm256_setr_ps(w10, w10, w10, w11, w11, w11, 0.f, 0.f);
+      const std::int64_t at = static_cast<std::int64_t>(idx[r]) * 3;
+      for (size_t k = 0; k < nv; ++k) {
+        const float* v = yvs[k] + r * 3;
+        const __m256 val = _mm256_setr_ps(v[0], v[1], v[2], v[0], v[1], v[2], 0.f, 0.f);
+        float* p = ims[k] + at;
+        _mm256_storeu_ps(p, _mm256_fmadd_ps(top, val, _mm256_loadu_ps(p)));
+        _mm256_storeu_ps(p + syc, _mm256_fmadd_ps(bot, val, _mm256_loadu_ps(p + syc)));
+      }
+    }
   }
 #endif
   // One view's splat of kC interleaved channels into a (group, layer) image, rows in order: the
