@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstring>
 
+#include <omp.h>
+
 #include "solver/baseline/bench_scenes.h"
 #include "solver/fast_target_renderer.h"
 #include "solver/problem.h"
@@ -238,6 +240,29 @@ TEST(FastTargetRenderer, AFrameTooLargeToKeepRendersInFullEveryTime) {
     EXPECT_TRUE(rep->full);
     EXPECT_NE(rep->full_reason.find("max_history_bytes"), std::string::npos) << rep->full_reason;
     EXPECT_TRUE(same_bits(r->targets(), full_render(s, g, 3)));
+  }
+}
+
+// The "Parallel" prefix puts it in the threads-labelled ctest entry (tests/solver/CMakeLists.txt):
+// the families' models run side by side and the compositing splits its runs over the threads.
+TEST(ParallelStreamingTargets, OneAndTwoThreadsGiveTheSameBits) {
+  const FastTargetGeometry g = geometry(true);
+  auto frames = baseline::moving_object_sequence(small_scene_geometry(false), 1.0, 0.4, 0.10, 1.0, 4);
+  ASSERT_TRUE(frames.ok());
+  std::vector<std::vector<float>> by_threads[2];
+  for (int threads : {1, 2}) {
+    omp_set_num_threads(threads);
+    auto r = make_renderer(g);
+    ASSERT_TRUE(r);
+    for (const Scene& s : *frames) {
+      ASSERT_TRUE(r->render(s, 3).ok());
+      by_threads[threads - 1].push_back(r->targets());
+    }
+  }
+  omp_set_num_threads(omp_get_num_procs());
+  for (size_t f = 0; f < frames->size(); ++f) {
+    EXPECT_TRUE(same_bits(by_threads[0][f], by_threads[1][f])) << "frame " << f;
+    EXPECT_TRUE(same_bits(by_threads[1][f], full_render((*frames)[f], g, 3))) << "frame " << f;
   }
 }
 
