@@ -33,6 +33,8 @@ Status validate(const WeightParams& p) {
     return InvalidArgument("weights: mar0_deg must be > 0, got " + std::to_string(p.mar0_deg));
   if (!std::isfinite(p.mar_slope) || p.mar_slope < 0)
     return InvalidArgument("weights: mar_slope must be >= 0, got " + std::to_string(p.mar_slope));
+  if (!std::isfinite(p.min_row_weight) || p.min_row_weight < 0 || p.min_row_weight >= 1)
+    return InvalidArgument("weights: min_row_weight must be in [0, 1), got " + std::to_string(p.min_row_weight));
   return Status::Ok();
 }
 
@@ -162,7 +164,7 @@ nlohmann::json to_json(const ProblemSpec& s) {
       {"weights", to_string(s.weights)},
       {"weight_params",
        {{"fovea_half_angle_deg", s.weight_params.fovea_half_angle_deg}, {"mar0_deg", s.weight_params.mar0_deg},
-        {"mar_slope", s.weight_params.mar_slope}}},
+        {"mar_slope", s.weight_params.mar_slope}, {"min_row_weight", s.weight_params.min_row_weight}}},
   };
 }
 
@@ -214,6 +216,7 @@ Result<ProblemSpec> problem_from_json(const nlohmann::json& json, const std::str
     s.weight_params.fovea_half_angle_deg = f.number_or("fovea_half_angle_deg", 4.0, {0, 90, true});
     s.weight_params.mar0_deg = f.number_or("mar0_deg", 1.0 / 48.0, {0, 10, true});
     s.weight_params.mar_slope = f.number_or("mar_slope", 0.0275, {0, 10});
+    s.weight_params.min_row_weight = f.number_or("min_row_weight", 0.0, {0, 1});
     FRO_RETURN_IF_ERROR(f.finish().with_context(path));
   }
   s.gazes.clear();

@@ -27,6 +27,10 @@ struct WeightParams {
   double fovea_half_angle_deg = 4.0;  // step: w = 1 for eccentricity <= this (the central 8 deg)
   double mar0_deg = 1.0 / 48.0;       // omega_0
   double mar_slope = 0.0275;          // m, deg of MAR per deg of eccentricity
+  // Rows whose weight is below this are dropped from the solve (0: keep every row of non-zero
+  // weight). Why: acuity weights fall to 0.002 at 15 deg, so most rows carry almost nothing and
+  // cost as much as the fovea's. The metrics always weigh the whole retina.
+  double min_row_weight = 0.0;
 };
 Status validate(const WeightParams& p);
 

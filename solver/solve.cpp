@@ -213,20 +213,31 @@ ProblemViews build_views(const ProblemSpec& spec, const SolveOptions& o, const s
   for (double f : focal)
     for (const auto& g : gazes) pv.views.push_back(eye_view(spec.eye, g, f, spec.pupil_samples));
   const std::vector<float> w = retinal_weights(spec.retina, spec.weights, spec.weight_params);
-  if (spec.weights == WeightKind::kStep) {
+  // Rows of weight zero (step) or under the floor (min_row_weight, for acuity weights) leave the problem.
+  const float floor = static_cast<float>(spec.weight_params.min_row_weight);
+  if (spec.weights == WeightKind::kStep || floor > 0) {
     for (size_t i = 0; i < w.size(); ++i)
-      if (w[i] > 0) pv.kept_rows.push_back(static_cast<std::int32_t>(i)), pv.row_weights.push_back(w[i]);
+      if (w[i] > 0 && w[i] >= floor) pv.kept_rows.push_back(static_cast<std::int32_t>(i)), pv.row_weights.push_back(w[i]);
   } else {
     pv.row_weights = w;
   }
   return pv;
 }
 
-// Rows per view before building anything (the step fovea counted analytically).
+// Rows per view before building anything: the disk of kept rows (the step fovea, or where acuity
+// weights reach min_row_weight) counted analytically.
 double estimated_rows_per_view(const ProblemSpec& spec, const SolveOptions& o) {
   const double all = static_cast<double>(spec.retina.pixel_count());
-  if (o.method == Method::kLfs || spec.weights != WeightKind::kStep) return all;
-  const double t = std::tan(optics::deg_to_rad(spec.weight_params.fovea_half_angle_deg));
+  if (o.method == Method::kLfs) return all;
+  const WeightParams& p = spec.weight_params;
+  double kept_half_angle_deg = p.fovea_half_angle_deg;
+  if (spec.weights == WeightKind::kAcuity && p.min_row_weight > 0 && p.mar_slope > 0) {
+    // w(e) = (omega_0 / (omega_0 + m e))^2 >= floor  <=>  e <= omega_0 (1 / sqrt(floor) - 1) / m
+    kept_half_angle_deg = std::min(89.0, p.mar0_deg * (1 / std::sqrt(p.min_row_weight) - 1) / p.mar_slope);
+  } else if (spec.weights != WeightKind::kStep) {
+    return all;
+  }
+  const double t = std::tan(optics::deg_to_rad(kept_half_angle_deg));
   const double ku = spec.retina.tangent_span_x() / spec.retina.width, kv = spec.retina.tangent_span_y() / spec.retina.height;
   return std::min(all, optics::kPi * t * t / (ku * kv) + 4 * t / std::min(ku, kv) + 4);
 }
@@ -312,10 +323,14 @@ Result<std::unique_ptr<Solver>> Solver::create(const ProblemSpec& spec, const So
   if (options.threads > 0) omp_set_num_threads(options.threads);
   if (options.method != Method::kBlend) {
     im.views = build_views(spec, options, im.focal);
-    if (options.method != Method::kLfs && spec.weights == WeightKind::kStep && im.views.kept_rows.empty())
-      return InvalidArgument("weights: every retinal row has weight zero (step weights with a fovea of " +
-                             std::to_string(spec.weight_params.fovea_half_angle_deg) +
-                             " deg keep no pixel of this retina); nothing to fit");
+    if (options.method != Method::kLfs && (spec.weights == WeightKind::kStep || spec.weight_params.min_row_weight > 0) &&
+        im.views.kept_rows.empty())
+      return InvalidArgument(spec.weights == WeightKind::kStep
+                                 ? "weights: every retinal row has weight zero (step weights with a fovea of " +
+                                       std::to_string(spec.weight_params.fovea_half_angle_deg) +
+                                       " deg keep no pixel of this retina); nothing to fit"
+                                 : "weights: min_row_weight " + std::to_string(spec.weight_params.min_row_weight) +
+                                       " drops every retinal row of this retina; nothing to fit");
     ModelSetup setup;
     setup.stack = spec.stack;
     setup.retina = spec.retina;

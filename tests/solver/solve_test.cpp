@@ -183,6 +183,49 @@ TEST(SolveTest, RefusesABadPriorWeightNamingIt) {
   }
 }
 
+TEST(SolveTest, MinRowWeightDropsTheLowWeightRowsOfAcuityWeightsOnly) {
+  ProblemSpec spec = small_spec();
+  spec.weights = WeightKind::kAcuity;
+  const std::vector<float> w = retinal_weights(spec.retina, spec.weights, spec.weight_params);
+  const float floor = 0.05f;
+  std::int64_t above = 0;
+  for (float x : w) above += x >= floor;
+  ASSERT_GT(above, 0);
+  ASSERT_LT(above, static_cast<std::int64_t>(w.size()) / 2) << "the floor must drop most rows for the test to mean anything";
+  const SolveOptions o = quick(5);
+  auto all = solve(plane_scene(), spec, o);
+  ASSERT_TRUE(all.ok()) << all.status().to_string();
+  spec.weight_params.min_row_weight = floor;
+  auto kept = solve(plane_scene(), spec, o);
+  ASSERT_TRUE(kept.ok()) << kept.status().to_string();
+  const std::int64_t views = all->summary.views;
+  EXPECT_EQ(all->summary.rows, static_cast<std::int64_t>(w.size()) * views);
+  EXPECT_EQ(kept->summary.rows, above * views);
+  // The estimate before building knows the smaller problem too.
+  auto est_all = estimate_memory(small_spec(), o, 1);
+  ProblemSpec floored = small_spec();
+  floored.weights = WeightKind::kAcuity;
+  floored.weight_params.min_row_weight = floor;
+  auto est_kept = estimate_memory(floored, o, 1);
+  ASSERT_TRUE(est_all.ok() && est_kept.ok());
+  EXPECT_LT(est_kept->targets_bytes, est_all->targets_bytes);
+  // The fovea's rows still decide the layers: the central error stays close to the full problem's
+  // (the metrics weigh every row, whatever the floor).
+  auto m_all = evaluate_layers(all->layers, plane_scene(), spec, 3), m_kept = evaluate_layers(kept->layers, plane_scene(), spec, 3);
+  ASSERT_TRUE(m_all.ok() && m_kept.ok());
+  EXPECT_NEAR(m_kept->worst_gaze_fpsnr_central_db, m_all->worst_gaze_fpsnr_central_db, 1.0);
+}
+
+TEST(SolveTest, RefusesABadMinRowWeightNamingIt) {
+  for (double bad : {-0.1, 1.0, std::nan("")}) {
+    ProblemSpec spec = small_spec();
+    spec.weight_params.min_row_weight = bad;
+    auto r = solve(plane_scene(), spec, quick());
+    EXPECT_EQ(r.status().code(), ErrorCode::kInvalidArgument) << bad;
+    EXPECT_NE(r.status().message().find("min_row_weight"), std::string::npos) << r.status().to_string();
+  }
+}
+
 // --- Stability at the extremes -------------------------------------------------------------
 
 TEST(ExtremesTest, LayersAtTheSameDepthStayBoundedAndConverge) {

@@ -51,6 +51,9 @@ class SolveCommand final : public cli::Command {
              "covering less than half the field");
     o.option("--method", &method_, "fro | ro | lfs | blend");
     o.option("--weights", &weights_, "uniform | step | acuity (default step)");
+    o.option("--min-row-weight", &min_row_weight_,
+             "Drop the retinal rows whose weight is below this from the solve (acuity weights: 0.01 keeps about the "
+             "central 14 deg); the metrics still weigh every row. 0 (default): keep them all");
     o.option("--model", &model_, "exact | fast (default exact)");
     o.option("--solver", &solver_, "sart | fista (default sart)");
     o.option("--targets", &targets_,
@@ -130,6 +133,9 @@ class SolveCommand final : public cli::Command {
     }
     opt.relaxation = relaxation_;
     opt.prior_weight = prior_weight_;
+    if (!min_row_weight_.empty()) {
+      FRO_ASSIGN_OR_RETURN(spec.weight_params.min_row_weight, cli::parse_number(min_row_weight_, "--min-row-weight"));
+    }
     opt.lfs_views_per_side = lfs_views_;
     opt.eyebox_m = eyebox_mm_ / 1000.0;
     opt.threads = threads_;
@@ -182,7 +188,7 @@ class SolveCommand final : public cli::Command {
   }
 
   // Empty / -1: not given (the preset's value, or the default named in the help).
-  std::string scene_, method_ = "fro", weights_, model_, solver_, start_ = "auto", warm_, out_, preset_, adaptive_ = "auto",
+  std::string scene_, method_ = "fro", weights_, min_row_weight_, model_, solver_, start_ = "auto", warm_, out_, preset_, adaptive_ = "auto",
               targets_;
   solver_cli::RigFlags rig_;
   int iters_ = -1, lfs_views_ = 5, metrics_samples_ = 11, threads_ = 0;

@@ -109,6 +109,11 @@ class TradeoffCommand final : public cli::Command {
       r.options.iterations = 10;
     });
     add("weights", "acuity", [](Row& r) { r.spec.weights = solver::WeightKind::kAcuity; });
+    for (const char* floor_text : {"0.003", "0.01", "0.03"})
+      add("weights", std::string("acuity, rows under ") + floor_text + " dropped", [floor = std::stod(floor_text)](Row& r) {
+        r.spec.weights = solver::WeightKind::kAcuity;
+        r.spec.weight_params.min_row_weight = floor;
+      });
     add("weights", "uniform", [](Row& r) { r.spec.weights = solver::WeightKind::kUniform; });
     for (solver::Preset p : {solver::Preset::kRealtime, solver::Preset::kBalanced, solver::Preset::kReference})
       add("presets", solver::to_string(p) + " (retina / scale)", [p, this](Row& r) {
