@@ -263,9 +263,10 @@ Result<MemoryEstimate> estimate_memory(const ProblemSpec& spec, const SolveOptio
   samples = o.method == Method::kLfs ? 1 : static_cast<double>(spec.pupil_samples) * spec.pupil_samples;
   MemoryEstimate m;
   m.targets_bytes = static_cast<std::uint64_t>(rows * channels * 4);
-  // Residual, scaled residual, row sums, row weights, kept rows; layers, gradient, column sums,
-  // previous and extrapolated iterates per channel; one retina-sized image per render.
-  m.work_bytes = static_cast<std::uint64_t>(rows * 4 * 4 + estimated_rows_per_view(spec, o) * 8 + cols * 4 * (6 * channels + 8) +
+  // Per channel the residual (scaled in place) and the interleaved copy of the targets, row sums,
+  // row weights, kept rows; layers, gradient, column sums, previous and extrapolated iterates per
+  // channel; one retina-sized image per render.
+  m.work_bytes = static_cast<std::uint64_t>(rows * 4 * (2 * channels + 2) + estimated_rows_per_view(spec, o) * 8 + cols * 4 * (6 * channels + 8) +
                                             static_cast<double>(spec.retina.pixel_count()) * 4 * 4);
   if (o.method != Method::kBlend) {
     if (o.model == ModelKind::kFast) {
@@ -286,6 +287,14 @@ Result<MemoryEstimate> estimate_memory(const ProblemSpec& spec, const SolveOptio
 // ---------------------------------------------------------------------------------------------
 // The solver.
 
+namespace {
+// The iterations' buffers, kept from solve to solve: a realtime stream solves every frame on the
+// same problem, and fresh vectors of rows x channels floats cost their page faults every frame.
+struct IterationBuffers {
+  std::vector<float> x, targets, res, grad, x0, prev, extr;
+};
+}  // namespace
+
 struct Solver::Impl {
   ProblemSpec spec;
   SolveOptions options;
@@ -298,6 +307,7 @@ struct Solver::Impl {
   // mu, 1 / (P^T w + mu).
   std::vector<float> col_steps;
   double weight_total = 0;
+  IterationBuffers buffers;
   MemoryEstimate memory;
   double setup_s = 0;
 };
@@ -434,7 +444,7 @@ struct ChannelOutcome {
 // own prior (x0), tolerance stop (a converged channel stops changing while the others go on) and
 // FISTA momentum; a cancel ends all. kC: the channel count at compile time (0: C at run time).
 template <int kC>
-std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, std::vector<float>& x) {
+std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, IterationBuffers& buf) {
   const ForwardModel& P = *pb.model;
   const SolveOptions& o = *pb.options;
   const int C = kC > 0 ? kC : pb.channels;
@@ -446,11 +456,14 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, std::ve
   const float lambda = static_cast<float>(o.relaxation);
   // With a prior the correction gains mu (l0 - l), l0 the start of the channel.
   const float mu = static_cast<float>(o.prior_weight);
-  std::vector<float> x0;
+  std::vector<float>& x = buf.x;
+  std::vector<float>& x0 = buf.x0;
   if (mu > 0) x0 = x;
   // res holds P z, then in place the scaled residual SART's adjoint takes: one pass over the rows
   // per iteration instead of three (the rows outnumber the layer pixels 7 to 1 in the offline case).
-  std::vector<float> res(static_cast<size_t>(rows * C)), grad(static_cast<size_t>(cols * C)), prev, extr;
+  std::vector<float>&res = buf.res, &grad = buf.grad, &prev = buf.prev, &extr = buf.extr;
+  res.resize(static_cast<size_t>(rows * C));  // both overwritten in full by the products
+  grad.resize(static_cast<size_t>(cols * C));
   std::vector<ChannelOutcome> out(static_cast<size_t>(C));
   std::vector<char> active(static_cast<size_t>(C), 1);
   int n_active = C;
@@ -648,26 +661,29 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   // All channels at once: x and the targets interleaved (x[i * C + c], b[r * C + c]); the targets
   // are rendered planar (targets[c * rows + r]) and transposed once here.
   const int C = channels;
-  std::vector<float> x(static_cast<size_t>(cols) * C), interleaved;
+  IterationBuffers& buf = im.buffers;
+  std::vector<float>& x = buf.x;
+  x.resize(static_cast<size_t>(cols) * C);  // overwritten in full below
   if (C == 1) {
     detail::pack_channel(layers, 0, spec.stack, x.data());
   } else {
-    interleaved.resize(targets.size());
+    buf.targets.resize(targets.size());
+#pragma omp parallel for if (rows > 32768)
     for (std::int64_t r = 0; r < rows; ++r)
-      for (int c = 0; c < C; ++c) interleaved[static_cast<size_t>(r * C + c)] = targets[static_cast<size_t>(c * rows + r)];
+      for (int c = 0; c < C; ++c) buf.targets[static_cast<size_t>(r * C + c)] = targets[static_cast<size_t>(c * rows + r)];
     copy_layers(layers, spec.stack, C, x.data(), /*to_x=*/true);
   }
   IterationProblem pb;
   pb.model = &P;
   pb.channels = C;
-  pb.targets = C == 1 ? targets.data() : interleaved.data();
+  pb.targets = C == 1 ? targets.data() : buf.targets.data();
   pb.row_weights = im.row_weights.data();
   pb.inv_row_sums = im.inv_row_sums.data();
   pb.col_steps = im.col_steps.data();
   pb.weight_total = im.weight_total;
   pb.options = &o;
   const std::vector<ChannelOutcome> outcome =
-      C == 1 ? iterate_channels<1>(pb, x) : (C == 3 ? iterate_channels<3>(pb, x) : iterate_channels<0>(pb, x));
+      C == 1 ? iterate_channels<1>(pb, buf) : (C == 3 ? iterate_channels<3>(pb, buf) : iterate_channels<0>(pb, buf));
   if (C == 1) detail::unpack_channel(x.data(), 0, spec.stack, layers);
   else copy_layers(layers, spec.stack, C, x.data(), /*to_x=*/false);
   // Reported as for one channel: channel 0's course; a cancel ends every channel.
