@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "solver/ray_geometry.h"
+#include "solver/fast_target_renderer.h"
 #include "solver/targets.h"
 
 namespace fro::solver {
@@ -308,6 +309,10 @@ struct Solver::Impl {
   std::vector<float> col_steps;
   double weight_total = 0;
   IterationBuffers buffers;
+  // Fast targets of a stream: from the second solve on, only the retinal tiles a change of the
+  // scene reaches are rendered again (a one-shot solve keeps no frame).
+  std::unique_ptr<detail::FastTargetRenderer> fast_targets;
+  int solves = 0;
   MemoryEstimate memory;
   double setup_s = 0;
 };
@@ -639,13 +644,25 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   sum.rows = rows;
   sum.cols = cols;
   sum.views = P.num_views();
-  // Targets for every view's kept rows.
-  std::vector<float> targets(static_cast<size_t>(rows) * channels);
+  // Targets for every view's kept rows, planar: targets[c * rows + r].
+  std::vector<float> own_targets;
+  const std::vector<float>* planar_targets = &own_targets;
   const double t_targets = now_s();
-  if (o.targets == TargetKind::kFast) {
+  if (o.targets == TargetKind::kFast && im.solves > 0) {
+    if (!im.fast_targets) {
+      FRO_ASSIGN_OR_RETURN(im.fast_targets, detail::FastTargetRenderer::create(detail::FastTargetGeometry{
+                                                detail::rig_fov(spec.stack), P.setup().views, spec.retina, P.kept_rows(0)}));
+    }
+    FRO_ASSIGN_OR_RETURN(const detail::FastTargetReport report, im.fast_targets->render(scene, channels));
+    sum.targets_tile_fraction = report.full ? 1.0 : report.tile_fraction();
+    planar_targets = &im.fast_targets->targets();
+  } else if (o.targets == TargetKind::kFast) {
+    own_targets.resize(static_cast<size_t>(rows) * channels);
     FRO_RETURN_IF_ERROR(detail::render_scene_targets_fast(scene, detail::rig_fov(spec.stack), P.setup().views, spec.retina,
-                                                          P.kept_rows(0), channels, targets));
+                                                          P.kept_rows(0), channels, own_targets));
   } else {
+    own_targets.resize(static_cast<size_t>(rows) * channels);
+    std::vector<float>& targets = own_targets;
     const auto fov = detail::rig_fov(spec.stack);
     std::vector<float> planar(static_cast<size_t>(R) * channels);
     for (int v = 0; v < P.num_views(); ++v) {
@@ -654,6 +671,8 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
         std::copy(planar.begin() + c * R, planar.begin() + (c + 1) * R, targets.begin() + c * rows + v * R);
     }
   }
+  ++im.solves;
+  const std::vector<float>& targets = *planar_targets;
   sum.targets_s = now_s() - t_targets;
   sum.setup_s = im.setup_s + (now_s() - t0);
   const double t_iter = now_s();

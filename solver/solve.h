@@ -96,6 +96,9 @@ struct SolveSummary {
   std::vector<double> focal_depths_d;
   double setup_s = 0;   // model build and targets
   double targets_s = 0; // of which the targets
+  // Share of the target tiles rendered: below 1 when a stream's fast targets re-rendered only the
+  // tiles a change of the scene reaches (Solver's second and later solves).
+  double targets_tile_fraction = 1;
   double solve_s = 0;   // iterations
   double time_s = 0;    // all of it
   MemoryEstimate memory;
