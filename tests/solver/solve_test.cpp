@@ -1,6 +1,7 @@
 // Solvers, methods and the stability-at-the-extremes list of issue 3.
 #include <gtest/gtest.h>
 
+#include "solver/baseline/bench_scenes.h"
 #include "solver/metrics.h"
 #include "solver/render.h"
 #include "solver/solve.h"
@@ -223,6 +224,35 @@ TEST(SolveTest, RefusesABadMinRowWeightNamingIt) {
     auto r = solve(plane_scene(), spec, quick());
     EXPECT_EQ(r.status().code(), ErrorCode::kInvalidArgument) << bad;
     EXPECT_NE(r.status().message().find("min_row_weight"), std::string::npos) << r.status().to_string();
+  }
+}
+
+TEST(SolveTest, AStreamOfFastTargetsSolvesAsFreshSolversDoAndRendersOnlyTheChangedTiles) {
+  baseline::SceneGeometry g{64, 32, {38.0, 19.0}, false, 2};
+  auto frames = baseline::moving_object_sequence(g, 1.0, 0.4, 0.05, 1.0, 4);
+  ASSERT_TRUE(frames.ok()) << frames.status().to_string();
+  ProblemSpec spec = small_spec();
+  spec.weights = WeightKind::kStep;
+  spec.weight_params.fovea_half_angle_deg = 8;
+  SolveOptions o = quick(3);
+  o.model = ModelKind::kFast;
+  o.targets = TargetKind::kFast;
+  auto stream = Solver::create(spec, o);
+  ASSERT_TRUE(stream.ok()) << stream.status().to_string();
+  std::vector<cv::Mat> warm;
+  for (size_t f = 0; f < frames->size(); ++f) {
+    auto streamed = (*stream)->solve((*frames)[f], f == 0 ? nullptr : &warm);
+    auto fresh_solver = Solver::create(spec, o);
+    ASSERT_TRUE(streamed.ok() && fresh_solver.ok());
+    auto fresh = (*fresh_solver)->solve((*frames)[f], f == 0 ? nullptr : &warm);
+    ASSERT_TRUE(fresh.ok());
+    for (size_t j = 0; j < fresh->layers.size(); ++j)
+      EXPECT_EQ(cv::norm(streamed->layers[j], fresh->layers[j], cv::NORM_INF), 0.0) << "frame " << f << ", layer " << j;
+    // The renderer starts with the second solve (its first frame is rendered in full); from the
+    // third on, a small moving object leaves most tiles untouched.
+    if (f >= 2) EXPECT_LT(streamed->summary.targets_tile_fraction, 0.8) << "frame " << f;
+    else EXPECT_EQ(streamed->summary.targets_tile_fraction, 1.0) << "frame " << f;
+    warm = streamed->layers;
   }
 }
 
