@@ -59,7 +59,8 @@ ProbeHit probe(const std::vector<PlaneProbe>& planes, double u, double v) {
 
 std::int64_t weighted_row_count(const ProblemSpec& spec) {
   const std::vector<float> w = retinal_weights(spec.retina, spec.weights, spec.weight_params);
-  return std::count_if(w.begin(), w.end(), [](float x) { return x > 0; });
+  const float floor = static_cast<float>(spec.weight_params.min_row_weight);  // as Solver drops them
+  return std::count_if(w.begin(), w.end(), [&](float x) { return x > 0 && x >= floor; });
 }
 
 }  // namespace
@@ -71,6 +72,10 @@ Status validate(const AdaptiveOptions& o) {
   if (!(o.empty_margin_deg >= 0 && std::isfinite(o.empty_margin_deg))) return InvalidArgument("adaptive: empty_margin_deg must be >= 0");
   if (o.probe_width < 2 || o.probe_height < 2 || o.probe_width > 4096 || o.probe_height > 4096)
     return InvalidArgument("adaptive: probe_width and probe_height must lie in [2, 4096]");
+  if (o.min_pupil_samples < 1 || o.min_pupil_samples > 64)
+    return InvalidArgument("adaptive: min_pupil_samples must lie in [1, 64], got " + std::to_string(o.min_pupil_samples));
+  if (!(o.max_dropped_weight_share >= 0 && o.max_dropped_weight_share < 1))
+    return InvalidArgument("adaptive: max_dropped_weight_share must lie in [0, 1)");
   if (!(o.min_covered_for_scene_choices >= 0 && o.min_covered_for_scene_choices <= 1))
     return InvalidArgument("adaptive: min_covered_for_scene_choices must lie in [0, 1]");
   return Status::Ok();
@@ -114,6 +119,28 @@ int pupil_samples_for_blur(double blur_radius_px, double samples_per_blur_px, in
   return std::clamp(n, 1, std::max(1, max_samples));
 }
 
+double row_floor_for_weight_share(const std::vector<float>& weights, double max_share, double* dropped_share) {
+  std::vector<float> w;
+  w.reserve(weights.size());
+  double total = 0;
+  for (float x : weights)
+    if (x > 0) w.push_back(x), total += x;
+  std::sort(w.begin(), w.end());
+  // Walk up from the lightest row; the floor is the first weight that would push the share over
+  // (rows equal to it stay: w >= floor is kept, so ties never push the share over either).
+  float floor = 0;
+  double sum = 0;
+  for (size_t i = 0; i < w.size() && floor == 0; ++i) {
+    if (sum + w[i] > max_share * total) floor = i == 0 ? -1.f : w[i];
+    sum += w[i];
+  }
+  if (floor < 0) floor = 0;  // not even the lightest row fits
+  double dropped = 0;
+  for (size_t i = 0; i < w.size() && w[i] < floor; ++i) dropped += w[i];
+  if (dropped_share) *dropped_share = total > 0 ? dropped / total : 0.0;
+  return floor;
+}
+
 nlohmann::json AdaptivePlan::to_json() const {
   nlohmann::json gz = nlohmann::json::array(), cg = nlohmann::json::array();
   for (const auto& g : gazes) gz.push_back({g.theta_x_deg, g.theta_y_deg});
@@ -127,6 +154,8 @@ nlohmann::json AdaptivePlan::to_json() const {
           {"candidate_gazes_deg", cg},
           {"gazes_deg", gz},
           {"channels", channels},
+          {"min_row_weight", min_row_weight},
+          {"dropped_weight_share", dropped_weight_share},
           {"full_rows", full_rows},
           {"rows", rows},
           {"work_ratio", work_ratio},
@@ -138,6 +167,9 @@ AdaptiveOptions auto_adaptive_options() {
   AdaptiveOptions o;
   o.select_focal_depths = false;
   o.min_covered_for_scene_choices = 0.5;
+  // Below 4 samples per side the solve fits the few sampled rays and loses up to 0.17 dB at a
+  // quarter of the panel's size (2 and 3 samples), where the blur rule alone asks for 2.
+  o.min_pupil_samples = 4;
   return o;
 }
 
@@ -194,7 +226,9 @@ Result<AdaptivePlan> plan_adaptive(const Scene& scene, const ProblemSpec& spec, 
   for (double f : plan.focal_depths_d) {
     std::vector<int> row;
     for (const optics::Layer& layer : spec.stack.layers) {
-      const int n = pupil_samples_for_blur(blur_radius_layer_px(spec.eye, layer, f), o.samples_per_blur_px, spec.pupil_samples);
+      const int n = std::min(std::max(o.min_pupil_samples, pupil_samples_for_blur(blur_radius_layer_px(spec.eye, layer, f),
+                                                                                 o.samples_per_blur_px, spec.pupil_samples)),
+                             std::max(1, spec.pupil_samples));
       row.push_back(n);
       needed_max = std::max(needed_max, n);
       max_blur_rad = std::max(max_blur_rad, spec.eye.pupil_radius_m * std::abs(layer.depth_d - f));
@@ -240,9 +274,22 @@ Result<AdaptivePlan> plan_adaptive(const Scene& scene, const ProblemSpec& spec, 
   if (plan.histogram.covered < 0.999)
     plan.limits.push_back("empty tiles: only whole views whose fovea is empty are skipped; skipping empty tiles inside a view needs "
                           "per-view kept rows in ModelSetup (kept_rows is shared by every view) and a target mask in Solver::solve");
-  if (spec.weights == WeightKind::kAcuity)
-    plan.limits.push_back("rows: acuity weights keep every row; dropping rows below a weight needs WeightParams::min_weight (rows with "
-                          "w < min_weight dropped like the step model's zeros)");
+  // Rows: with acuity weights, the lightest rows leave the solve while they carry little of the weight.
+  plan.min_row_weight = spec.weight_params.min_row_weight;
+  if (spec.weights == WeightKind::kAcuity) {
+    const std::vector<float> w = retinal_weights(spec.retina, spec.weights, spec.weight_params);
+    if (spec.weight_params.min_row_weight > 0) {
+      plan.notes.push_back("rows: the problem sets its own min_row_weight, kept");
+      double total = 0, under = 0;
+      for (float x : w) total += x, under += x < spec.weight_params.min_row_weight ? x : 0.f;
+      plan.dropped_weight_share = total > 0 ? under / total : 0.0;
+    } else if (o.select_row_floor && o.max_dropped_weight_share > 0) {
+      plan.min_row_weight = row_floor_for_weight_share(w, o.max_dropped_weight_share, &plan.dropped_weight_share);
+      plan.spec.weight_params.min_row_weight = plan.min_row_weight;
+    } else {
+      plan.limits.push_back("rows: acuity weights keep every row (no row floor chosen: AdaptiveOptions::max_dropped_weight_share is 0)");
+    }
+  }
 
   plan.full_rows = weighted_row_count(spec) * static_cast<std::int64_t>(plan.candidate_focal_d.size() * spec.gazes.size());
   plan.rows = weighted_row_count(plan.spec) * static_cast<std::int64_t>(plan.focal_depths_d.size() * plan.gazes.size());

@@ -6,7 +6,9 @@
 //                  scene lies in its cell (the candidates are the full problem's focal set)
 //   pupil samples  per layer and focus from the blur radius rho |d_j - f| in layer pixels, so that
 //                  neighbouring samples land about one layer pixel apart
-//   rows           only rows that carry weight (step weights drop the rest already)
+//   rows           only rows that carry weight: step weights drop the rest already; with acuity
+//                  weights the lightest rows leave the solve while together they carry at most
+//                  max_dropped_weight_share of a view's weight (WeightParams::min_row_weight)
 //   empty views    a gaze whose fovea (step weights) sees no content at any focus is skipped: its
 //                  rows would only ask for black where the start is already black
 //   channels       one for a grey scene
@@ -16,7 +18,7 @@
 //                  (detail::FastTargetRenderer)
 //
 // What the solver's API cannot express yet is reported in `AdaptivePlan::limits`, with the hook it
-// needs (per-view pupil samples, a minimum row weight, per-view kept rows for tile skipping).
+// needs (per-view pupil samples, per-view kept rows for tile skipping).
 #pragma once
 
 #include <cstdint>
@@ -41,8 +43,15 @@ struct AdaptiveOptions {
   bool skip_empty_views = true;
   // A focal depth is kept when at least this fraction of the visible scene lies in its cell.
   double min_depth_fraction = 0.02;
-  // Pupil samples per side N >= samples_per_blur_px * (blur diameter in layer pixels), at least 1.
+  // Pupil samples per side N >= samples_per_blur_px * (blur diameter in layer pixels), at least
+  // min_pupil_samples (and at most the full problem's count).
   double samples_per_blur_px = 1.0;
+  int min_pupil_samples = 1;
+  // Acuity weights: drop the lowest-weight rows (WeightParams::min_row_weight) while together they
+  // carry at most this share of a view's total weight (0: keep every row). Only when the problem
+  // sets no floor of its own.
+  bool select_row_floor = true;
+  double max_dropped_weight_share = 0.08;
   // Content below this (linear light, alpha-weighted) counts as empty.
   double empty_level = 1e-3;
   // Extra angle around the fovea when deciding that a view is empty (pupil swim, blur), degrees.
@@ -76,6 +85,10 @@ struct DepthHistogram {
 };
 DepthHistogram visible_depth_histogram(const Scene& scene, const optics::LayerStack& stack, const AdaptiveOptions& o = {});
 
+// The largest row-weight floor whose dropped rows (w < floor) carry at most `max_share` of the
+// weights' total; 0 when not even the lightest row fits. `dropped_share` (optional) receives theirs.
+double row_floor_for_weight_share(const std::vector<float>& weights, double max_share, double* dropped_share = nullptr);
+
 // The blur radius on layer `layer` of an eye focused at focus_d, in that layer's pixels.
 double blur_radius_layer_px(const optics::ViewerModel& eye, const optics::Layer& layer, double focus_d);
 // Pupil samples per side that sample that blur at about one layer pixel (clamped to [1, max_samples]).
@@ -93,6 +106,8 @@ struct AdaptivePlan {
   int pupil_samples = 0;  // what the problem uses: the API takes one count, so the largest need
   std::vector<optics::Gaze> candidate_gazes, gazes;
   int channels = 3;
+  // Acuity weights: the floor chosen (0: none) and the share of a view's weight its dropped rows carry.
+  double min_row_weight = 0, dropped_weight_share = 0;
   std::int64_t full_rows = 0, rows = 0;  // weighted rows of the full and the derived problem
   // Work relative to the full problem (rows x pupil samples), a model-independent estimate.
   double work_ratio = 1;

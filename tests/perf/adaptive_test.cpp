@@ -1,4 +1,5 @@
 // --adaptive: what it chooses to model for scenes whose answer is known.
+#include <algorithm>
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -132,6 +133,72 @@ TEST(Adaptive, AutoKeepsEveryFocalDepthAndStillChoosesTheSampling) {
   EXPECT_EQ(chosen->focal_depths_d.size(), 1u);
 }
 
+TEST(Adaptive, RowFloorDropsTheLightestRowsUpToTheirShare) {
+  double share = -1;
+  // 0.1 + 0.1 = 0.2 fits in 25 % of 1.0; adding 0.2 would not: rows under 0.2 leave.
+  EXPECT_FLOAT_EQ(row_floor_for_weight_share({0.6f, 0.1f, 0.2f, 0.1f, 0.f}, 0.25, &share), 0.2f);
+  EXPECT_NEAR(share, 0.2, 1e-6);
+  // Ties stay together: the second 0.1 would push the share over, so no row leaves.
+  EXPECT_FLOAT_EQ(row_floor_for_weight_share({0.1f, 0.1f, 0.8f}, 0.15, &share), 0.1f);
+  EXPECT_EQ(share, 0.0);
+  EXPECT_EQ(row_floor_for_weight_share({0.1f, 0.9f}, 0.05, &share), 0.f);  // not even the lightest fits
+  EXPECT_EQ(row_floor_for_weight_share({0.1f, 0.9f}, 0.0), 0.f);
+}
+
+ProblemSpec small_solve_spec(WeightKind weights) {
+  ProblemSpec spec;
+  spec.stack = optics::LayerStack::with_depths({1.0, 0.4}, {70, 36, 38.0, 19.0});
+  spec.retina = {120, 60, 38.0, 19.0};
+  spec.gazes = {{0, 0}};
+  spec.focal_depths_d = {0.7};
+  spec.pupil_samples = 3;
+  spec.weights = weights;
+  return spec;
+}
+
+// Acuity weights: auto drops the rows that together carry at most its share of the weight, and the
+// solver's model drops them with it; step weights get no floor (their zeros leave already).
+TEST(Adaptive, AutoPicksARowFloorForAcuityWeightsAndTheSolveDropsThoseRows) {
+  const AdaptiveOptions o = auto_adaptive_options();
+  ASSERT_GT(o.max_dropped_weight_share, 0.0);
+  const Scene scene = baseline::single_plane(SceneGeometry{70, 36, {38.0, 19.0}, false, 1}, 0.7);
+  SolveOptions so;
+  so.model = ModelKind::kFast;
+  const ProblemSpec acuity = small_solve_spec(WeightKind::kAcuity);
+  auto plan = plan_adaptive(scene, acuity, so, o);
+  ASSERT_TRUE(plan.ok()) << plan.status().to_string();
+  EXPECT_GT(plan->min_row_weight, 0.0);
+  EXPECT_EQ(plan->spec.weight_params.min_row_weight, plan->min_row_weight);
+  EXPECT_GT(plan->dropped_weight_share, 0.0);
+  EXPECT_LE(plan->dropped_weight_share, o.max_dropped_weight_share);
+  EXPECT_LT(plan->rows, plan->full_rows);
+  EXPECT_EQ(plan->to_json().at("min_row_weight").get<double>(), plan->min_row_weight);
+  for (const std::string& l : plan->limits) EXPECT_EQ(l.find("rows:"), std::string::npos) << l;
+
+  auto full_solver = Solver::create(acuity, so);
+  auto plan_solver = Solver::create(plan->spec, so);
+  ASSERT_TRUE(full_solver.ok() && plan_solver.ok());
+  const std::int64_t full_rows = (*full_solver)->model()->rows_per_view();
+  const std::int64_t kept = (*plan_solver)->model()->rows_per_view();
+  EXPECT_EQ(full_rows, acuity.retina.pixel_count());
+  EXPECT_EQ(kept, plan->rows);  // one view
+  const std::vector<float> w = retinal_weights(acuity.retina, acuity.weights, acuity.weight_params);
+  EXPECT_EQ(kept, std::count_if(w.begin(), w.end(), [&](float x) { return x >= plan->min_row_weight; }));
+
+  // A floor the problem sets itself is kept.
+  ProblemSpec own = acuity;
+  own.weight_params.min_row_weight = 0.02;
+  auto kept_own = plan_adaptive(scene, own, so, o);
+  ASSERT_TRUE(kept_own.ok());
+  EXPECT_EQ(kept_own->min_row_weight, 0.02);
+
+  auto step = plan_adaptive(scene, small_solve_spec(WeightKind::kStep), so, o);
+  ASSERT_TRUE(step.ok());
+  EXPECT_EQ(step->min_row_weight, 0.0);
+  EXPECT_EQ(step->spec.weight_params.min_row_weight, 0.0);
+  EXPECT_EQ(step->dropped_weight_share, 0.0);
+}
+
 TEST(Adaptive, GreySceneIsOneChannel) {
   SceneGeometry g = small();
   g.grey = true;
@@ -230,6 +297,12 @@ TEST(Adaptive, RejectsBadOptions) {
   o = AdaptiveOptions{};
   o.probe_width = 1;
   EXPECT_FALSE(plan_adaptive(baseline::single_plane(small(), 0.7), paper_spec(), SolveOptions{}, o).ok());
+  o = AdaptiveOptions{};
+  o.min_pupil_samples = 0;
+  EXPECT_NE(validate(o).message().find("min_pupil_samples"), std::string::npos);
+  o = AdaptiveOptions{};
+  o.max_dropped_weight_share = 1.0;
+  EXPECT_NE(validate(o).message().find("max_dropped_weight_share"), std::string::npos);
 }
 
 }  // namespace

@@ -60,6 +60,11 @@ class BenchCommand final : public cli::Command {
              "adaptive: scenes to run, a list of single_plane, object_10pct_on_black, full_field_rgbd, small_change_sequence (default all)");
     o.option("--adaptive-choices", &adaptive_choices_,
              "adaptive: what the plan may choose, a list of focal, samples, views (default all; to attribute a loss), or auto (fro solve's default)");
+    o.option("--adaptive-min-samples", &adaptive_min_samples_,
+             "adaptive: pupil samples per side never below this (0: the choices' own); with --adaptive-samples-per-blur 0.01 "
+             "it sets the count (a sweep)");
+    o.option("--adaptive-samples-per-blur", &adaptive_samples_per_blur_,
+             "adaptive: pupil samples per blur diameter in layer pixels (0: the choices' own)");
     o.option("--iterations", &iterations_, "adaptive: SART iterations (default 30); numerics: default 1000");
     o.option("--scene", &scene_, "offline scene: rgbd (full-field RGB-D, 0.4-1.0 D) | plane (0.7 D) | object (10 % on black)");
     o.option("--frames", &frames_, "realtime: frames of the moving scene (the first only seeds the warm start)");
@@ -271,6 +276,11 @@ class BenchCommand final : public cli::Command {
       else if (c == "views") ao.skip_empty_views = true;
       else return InvalidArgument("--adaptive-choices: expected auto, focal, samples or views, got '" + c + "'");
     }
+    if (adaptive_min_samples_ < 0) return InvalidArgument("--adaptive-min-samples: must be >= 0");
+    if (adaptive_samples_per_blur_ < 0) return InvalidArgument("--adaptive-samples-per-blur: must be >= 0");
+    if (adaptive_min_samples_ > 0) ao.min_pupil_samples = adaptive_min_samples_;
+    if (adaptive_samples_per_blur_ > 0) ao.samples_per_blur_px = adaptive_samples_per_blur_;
+    FRO_RETURN_IF_ERROR(solver::validate(ao));
     nlohmann::json cases = nlohmann::json::array();
     for (const auto& [scene_name, frames] : scenes) {
       if (!wanted.empty() && std::find(wanted.begin(), wanted.end(), scene_name) == wanted.end()) continue;
@@ -403,6 +413,8 @@ class BenchCommand final : public cli::Command {
     return os.str();
   }
 
+  int adaptive_min_samples_ = 0;
+  double adaptive_samples_per_blur_ = 0;
   std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views", targets_ = "exact";
   std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
