@@ -49,7 +49,8 @@ struct AdaptiveOptions {
   int min_pupil_samples = 1;
   // Acuity weights: drop the lowest-weight rows (WeightParams::min_row_weight) while together they
   // carry at most this share of a view's total weight (0: keep every row). Only when the problem
-  // sets no floor of its own.
+  // sets no floor of its own. 8 %: what floor 0.003 drops on the 38 x 19 deg retina, the largest
+  // floor measured to lose nothing (0.01 drops 31 % and lost 0.48 dB; docs/PERFORMANCE.md).
   bool select_row_floor = true;
   double max_dropped_weight_share = 0.08;
   // Content below this (linear light, alpha-weighted) counts as empty.
@@ -68,8 +69,9 @@ struct AdaptiveOptions {
 Status validate(const AdaptiveOptions& o);
 
 // `fro solve --adaptive auto` (the default): the choices measured to lose 0.1 dB or less of
-// worst-gaze F_PSNR on every scene tried: pupil samples from the blur radius, empty views, one
-// channel for grey, and min_covered_for_scene_choices = 0.5. Not the focal-depth choice: fitting
+// worst-gaze F_PSNR on every scene tried: pupil samples from the blur radius but at least 4 per
+// side (2 and 3 lost 0.15-0.17 dB where the blur spans a layer pixel or two), empty views, one
+// channel for grey, the acuity row floor, and min_covered_for_scene_choices = 0.5. Not the focal-depth choice: fitting
 // only the focal depths where the scene has content lost 1.37 dB on an object on black and, on the
 // paper's Fig. 4 case (layers 1.2 D apart), 6 dB in the fovea together with the fewer pupil
 // samples the one kept focus then needs (docs/PERFORMANCE.md, "Adaptive").
