@@ -278,6 +278,10 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
 
   std::optional<detail::FastTargetGeometry> target_geometry;
   double solver_targets_total = 0;
+  // The frame the baseline ends on (it solves fewer frames): ours' layers there are kept for a
+  // quality comparison on the same picture.
+  const int baseline_frame = std::min<int>(c.baseline_frames, static_cast<int>(c.frames.size()) - 1);
+  std::vector<cv::Mat> ours_at_baseline_frame;
   {  // Ours: the model is built once; each frame renders its targets and warm-starts.
     PeakRssProbe rss;
     double cpu_frames = 0;
@@ -300,6 +304,7 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
       solver_targets_total += r.summary.targets_s;
       rep.ours.rows = r.summary.rows;
       rep.ours.cols = r.summary.cols;
+      if (static_cast<int>(f) == baseline_frame) ours_at_baseline_frame = r.layers;
       prev = std::move(r);
     }
     rep.frames_timed = static_cast<int>(c.frames.size()) - 1;
@@ -366,6 +371,8 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
     const Scene& baseline_last = c.frames[static_cast<size_t>(baseline_frames)];
     if (rep.baseline_ran) {
       FRO_ASSIGN_OR_RETURN(rep.baseline.quality, measure_quality(rep.baseline.layers, baseline_last, spec, c.quality));
+      FRO_ASSIGN_OR_RETURN(rep.ours_quality_at_baseline_frame,
+                           measure_quality(ours_at_baseline_frame, baseline_last, spec, c.quality));
     }
   }
   return rep;

@@ -123,6 +123,9 @@ struct RealtimeReport {
   double iteration_solves_per_s = 0, baseline_iteration_solves_per_s = 0;      // iterations only
   int frames_timed = 0, baseline_frames_timed = 0;
   bool baseline_ran = false;
+  // The baseline solves fewer frames than ours; `ours.quality` is on ours' last frame, this one on
+  // the baseline's last frame, so that the two sides' quality compares the same picture.
+  Quality ours_quality_at_baseline_frame;
 };
 Result<RealtimeReport> run_realtime(const RealtimeCase& c);
 // The side-by-side target measurement run_realtime makes (frames after the first are timed).

@@ -69,6 +69,8 @@ class BenchCommand final : public cli::Command {
     o.option("--scene", &scene_, "offline scene: rgbd (full-field RGB-D, 0.4-1.0 D) | plane (0.7 D) | object (10 % on black)");
     o.option("--frames", &frames_, "realtime: frames of the moving scene (the first only seeds the warm start)");
     o.option("--baseline-frames", &baseline_frames_, "realtime: warm frames timed for the (slow) baseline");
+    o.option("--prior-weight", &prior_weight_,
+             "ours: SART's pull toward the start layers (fro solve --prior-weight; 0: the paper's plain SART, as the baseline)");
     o.option("--threads", &threads_, "OpenMP threads for ours (0: the runtime's default); the baseline is single-threaded");
     o.option("--eval-pupil-samples", &eval_samples_, "pupil samples per side for the exact-model quality figures");
     o.option("--eval-retina", &eval_retina_, "retina WxH for the quality figures (exact model); 'solve' = the solve's");
@@ -105,6 +107,7 @@ class BenchCommand final : public cli::Command {
     o.solver = solver::SolverKind::kSart;
     o.iterations = iterations;
     o.threads = threads_;
+    o.prior_weight = prior_weight_;
     o.targets = targets_ == "fast" ? solver::TargetKind::kFast : solver::TargetKind::kExact;
     return o;
   }
@@ -227,13 +230,18 @@ class BenchCommand final : public cli::Command {
         j["baseline_frames_timed"] = r.baseline_frames_timed;
         j["speedup"] = r.solves_per_s / r.baseline_solves_per_s;
         j["baseline_peak_rss_mb"] = mb(r.baseline.peak_rss_bytes);
-        if (q) j["baseline_worst_gaze_fpsnr_db"] = r.baseline.quality.worst_gaze_fpsnr_db;
+        if (q) {
+          j["baseline_worst_gaze_fpsnr_db"] = r.baseline.quality.worst_gaze_fpsnr_db;
+          // The same frame as the baseline's (ours' worst_gaze_fpsnr_db is on ours' last frame).
+          j["ours_worst_gaze_fpsnr_db_at_baseline_frame"] = r.ours_quality_at_baseline_frame.worst_gaze_fpsnr_db;
+          j["ours_worst_gaze_fpsnr_central_db_at_baseline_frame"] = r.ours_quality_at_baseline_frame.worst_gaze_fpsnr_central_db;
+        }
         j["baseline"] = side_json(r.baseline, q);
       }
       cases.push_back(j);
     }
     return nlohmann::json{{"class", "BENCH"}, {"scene", scene_},           {"grey", grey_}, {"targets", targets_},
-                          {"threads", threads_}, {"eval_retina", eval_retina_}, {"cases", cases}};
+                          {"threads", threads_}, {"prior_weight", prior_weight_}, {"eval_retina", eval_retina_}, {"cases", cases}};
   }
 
   Result<nlohmann::json> adaptive_cases() const {
@@ -415,6 +423,7 @@ class BenchCommand final : public cli::Command {
 
   int adaptive_min_samples_ = 0;
   double adaptive_samples_per_blur_ = 0;
+  double prior_weight_ = 0;
   std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views", targets_ = "exact";
   std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
