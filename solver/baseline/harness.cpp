@@ -297,7 +297,7 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
     for (size_t f = 1; f < c.frames.size(); ++f) {
       t0 = Clock::now();
       const double cpu0 = process_cpu_seconds();
-      FRO_ASSIGN_OR_RETURN(SolveResult r, solver->solve(c.frames[f], &prev.layers));
+      FRO_ASSIGN_OR_RETURN(SolveResult r, solver->solve(c.frames[f], c.warm_start ? &prev.layers : nullptr));
       frame_total += seconds_since(t0);
       cpu_frames += process_cpu_seconds() - cpu0;
       iter_total += r.summary.solve_s;
@@ -350,6 +350,9 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
       const double cpu0 = process_cpu_seconds();
       targets = render_baseline_targets(c.frames[static_cast<size_t>(f)], spec, bspec, p, channels);
       double iter = 0;
+      if (!c.warm_start) {
+        FRO_ASSIGN_OR_RETURN(prev, start_layers(c.frames[static_cast<size_t>(f)], spec, c.options));
+      }
       FRO_ASSIGN_OR_RETURN(prev, baseline_solve(p, bspec, targets, channels, prev, c.options, &iter, nullptr));
       frame_total += seconds_since(t0);
       cpu_frames += process_cpu_seconds() - cpu0;

@@ -101,11 +101,14 @@ struct RealtimeCase {
   int baseline_frames = 3;  // the baseline is slow: time this many warm frames
   bool measure = true;       // quality of the last frame
   QualityOptions quality;
+  // true: each frame starts from the previous frame's layers (the case). false: from the
+  // frame's own linear blending (options.start), for both sides: what the warm start is worth.
+  bool warm_start = true;
 };
 // Fast targets only: the timed frames' targets rendered both ways side by side, on the solver's own
 // geometry (views, kept rows): in full (detail::render_scene_targets_fast, what Solver::solve runs
-// today) and streamed (detail::FastTargetRenderer, only the changed tiles). Not part of
-// solves_per_s: Solver::solve renders its targets itself.
+// before session 4) and streamed (detail::FastTargetRenderer, only the changed tiles, what
+// Solver::solve runs from its second solve on).
 struct StreamingTargetsReport {
   bool measured = false;
   int frames = 0;

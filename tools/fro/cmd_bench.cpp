@@ -69,6 +69,9 @@ class BenchCommand final : public cli::Command {
     o.option("--scene", &scene_, "offline scene: rgbd (full-field RGB-D, 0.4-1.0 D) | plane (0.7 D) | object (10 % on black)");
     o.option("--frames", &frames_, "realtime: frames of the moving scene (the first only seeds the warm start)");
     o.option("--baseline-frames", &baseline_frames_, "realtime: warm frames timed for the (slow) baseline");
+    o.option("--realtime-start", &realtime_start_,
+             "realtime: warm (each frame from the previous frame's layers, the issue's case) | blend (each frame from its "
+             "own linear blending, both sides)");
     o.option("--prior-weight", &prior_weight_,
              "ours: SART's pull toward the start layers (fro solve --prior-weight; 0: the paper's plain SART, as the baseline)");
     o.option("--threads", &threads_, "OpenMP threads for ours (0: the runtime's default); the baseline is single-threaded");
@@ -162,6 +165,8 @@ class BenchCommand final : public cli::Command {
     if (case_ != "offline" && case_ != "offline_exact" && case_ != "realtime" && case_ != "adaptive" && case_ != "numerics" &&
         case_ != "all")
       return InvalidArgument("--case: expected offline|offline_exact|realtime|adaptive|numerics|all, got '" + case_ + "'");
+    if (realtime_start_ != "warm" && realtime_start_ != "blend")
+      return InvalidArgument("--realtime-start: expected warm|blend, got '" + realtime_start_ + "'");
     if (targets_ != "exact" && targets_ != "fast") return InvalidArgument("--targets: expected exact|fast, got '" + targets_ + "'");
     if (case_ == "adaptive") return adaptive_cases();
     if (case_ == "numerics") return numerics_case();
@@ -199,10 +204,11 @@ class BenchCommand final : public cli::Command {
       spec.retina = {700, 350, 38.0, 19.0};
       FRO_ASSIGN_OR_RETURN(auto frames, solver::baseline::moving_object_sequence(geometry(), 1.0, 0.4, 0.10, 0.5, frames_));
       solver::baseline::RealtimeCase rc{spec, options(solver::ModelKind::kFast, 5), std::move(frames), !no_baseline_,
-                                        baseline_frames_, !no_quality_, q_options};
+                                        baseline_frames_, !no_quality_, q_options, realtime_start_ == "warm"};
       FRO_ASSIGN_OR_RETURN(RealtimeReport r, solver::baseline::run_realtime(rc));
       const bool q = !no_quality_;
       nlohmann::json j = {{"name", "realtime"},
+                          {"start", realtime_start_},
                           {"solves_per_s", r.solves_per_s},
                           {"iteration_solves_per_s", r.iteration_solves_per_s},
                           {"frames_timed", r.frames_timed},
@@ -424,6 +430,7 @@ class BenchCommand final : public cli::Command {
   int adaptive_min_samples_ = 0;
   double adaptive_samples_per_blur_ = 0;
   double prior_weight_ = 0;
+  std::string realtime_start_ = "warm";
   std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views", targets_ = "exact";
   std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
