@@ -283,11 +283,37 @@ class ExactModel final : public ForwardModel {
   }
 
   void adjoint(const float* y, float* x) const override {
-    const std::int64_t n = cols(), nb = num_blocks();
-    // Each thread scatters a fixed range of blocks (static schedule) into its own copy, and the copies
-    // are added in thread order afterwards: float addition is not associative, so this is what makes
-    // the result identical run to run for a fixed thread count (a dynamic schedule or a critical
-    // section adds in whatever order the threads finish).
+    scatter_in_fixed_order(cols(), x, [&](std::int64_t b, float* local) {
+      const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
+      if (precomputed_) {
+        const Block& blk = blocks_[b];
+        for (std::int64_t r = r0; r < r1; ++r) {
+          const float yr = y[r];
+          if (yr == 0.f) continue;
+          const float* v = blk.val.data() + blk.val_ptr[r - r0];
+          for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
+            float* xs = local + blk.runs[k].col;
+            const int len = blk.runs[k].len;
+#pragma omp simd
+            for (int i = 0; i < len; ++i) xs[i] += v[i] * yr;
+            v += len;
+          }
+        }
+      } else {
+        for (std::int64_t r = r0; r < r1; ++r)
+          if (y[r] != 0.f) free_row_adjoint(r, y[r], local);
+      }
+    });
+  }
+
+  // x (n floats) = the sum of what scatter_block(b, local) adds for every block b of rows. Each
+  // thread scatters a fixed range of blocks (static schedule) into its own zeroed copy, and the
+  // copies are added in thread order afterwards: float addition is not associative, so this is
+  // what makes the result identical run to run for a fixed thread count (a dynamic schedule or a
+  // critical section adds in whatever order the threads finish).
+  template <typename ScatterBlock>
+  void scatter_in_fixed_order(std::int64_t n, float* x, ScatterBlock&& scatter_block) const {
+    const std::int64_t nb = num_blocks();
     const int team = nb > 16 ? omp_get_max_threads() : 1;
     std::vector<std::vector<float>> partial(static_cast<size_t>(team));
 #pragma omp parallel num_threads(team) if (team > 1)
@@ -295,27 +321,7 @@ class ExactModel final : public ForwardModel {
       std::vector<float>& local = partial[static_cast<size_t>(omp_get_thread_num())];
       local.assign(static_cast<size_t>(n), 0.f);
 #pragma omp for schedule(static)
-      for (std::int64_t b = 0; b < nb; ++b) {
-        const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
-        if (precomputed_) {
-          const Block& blk = blocks_[b];
-          for (std::int64_t r = r0; r < r1; ++r) {
-            const float yr = y[r];
-            if (yr == 0.f) continue;
-            const float* v = blk.val.data() + blk.val_ptr[r - r0];
-            for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
-              float* xs = local.data() + blk.runs[k].col;
-              const int len = blk.runs[k].len;
-#pragma omp simd
-              for (int i = 0; i < len; ++i) xs[i] += v[i] * yr;
-              v += len;
-            }
-          }
-        } else {
-          for (std::int64_t r = r0; r < r1; ++r)
-            if (y[r] != 0.f) free_row_adjoint(r, y[r], local.data());
-        }
-      }
+      for (std::int64_t b = 0; b < nb; ++b) scatter_block(b, local.data());
     }
 #pragma omp parallel for schedule(static) if (n > 32768 && team > 1)
     for (std::int64_t i = 0; i < n; ++i) {
@@ -373,50 +379,33 @@ class ExactModel final : public ForwardModel {
     }
   }
 
-  // As adjoint(): per-thread copies over a static schedule, added in thread order (the same bits
-  // run to run for a fixed thread count).
+  // adjoint() for C interleaved channels, in the same fixed order.
   template <int C>
   void adjoint_runs(const float* y, float* x) const {
-    const std::int64_t n = cols() * C, nb = num_blocks();
-    const int team = nb > 16 ? omp_get_max_threads() : 1;
-    std::vector<std::vector<float>> partial(static_cast<size_t>(team));
-#pragma omp parallel num_threads(team) if (team > 1)
-    {
-      std::vector<float>& local = partial[static_cast<size_t>(omp_get_thread_num())];
-      local.assign(static_cast<size_t>(n), 0.f);
-#pragma omp for schedule(static)
-      for (std::int64_t b = 0; b < nb; ++b) {
-        const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
-        const Block& blk = blocks_[b];
-        for (std::int64_t r = r0; r < r1; ++r) {
-          float yr[C];
-          bool any = false;
-          for (int c = 0; c < C; ++c) yr[c] = y[r * C + c], any |= yr[c] != 0.f;
-          if (!any) continue;
+    scatter_in_fixed_order(cols() * C, x, [&](std::int64_t b, float* local) {
+      const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
+      const Block& blk = blocks_[b];
+      for (std::int64_t r = r0; r < r1; ++r) {
+        float yr[C];
+        bool any = false;
+        for (int c = 0; c < C; ++c) yr[c] = y[r * C + c], any |= yr[c] != 0.f;
+        if (!any) continue;
 #ifdef __AVX2__
-          if constexpr (C == 3) {
-            row_adjoint3(blk, r - r0, yr, local.data());
-            continue;
-          }
+        if constexpr (C == 3) {
+          row_adjoint3(blk, r - r0, yr, local);
+          continue;
+        }
 #endif
-          const float* v = blk.val.data() + blk.val_ptr[r - r0];
-          for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
-            float* xs = local.data() + static_cast<std::int64_t>(blk.runs[k].col) * C;
-            const int len = blk.runs[k].len;
-            for (int i = 0; i < len; ++i)
-              for (int c = 0; c < C; ++c) xs[i * C + c] += v[i] * yr[c];
-            v += len;
-          }
+        const float* v = blk.val.data() + blk.val_ptr[r - r0];
+        for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
+          float* xs = local + static_cast<std::int64_t>(blk.runs[k].col) * C;
+          const int len = blk.runs[k].len;
+          for (int i = 0; i < len; ++i)
+            for (int c = 0; c < C; ++c) xs[i * C + c] += v[i] * yr[c];
+          v += len;
         }
       }
-    }
-#pragma omp parallel for schedule(static) if (n > 32768 && team > 1)
-    for (std::int64_t i = 0; i < n; ++i) {
-      float sum = 0.f;
-      for (const std::vector<float>& p : partial)
-        if (!p.empty()) sum += p[static_cast<size_t>(i)];
-      x[i] = sum;
-    }
+    });
   }
 
   struct Block;

@@ -220,13 +220,19 @@ TEST(Adaptive, ChangedFractionOfASequence) {
   EXPECT_EQ(scene_changed_fraction((*seq)[1], baseline::single_plane(small(), 0.4)), 1.0);
 }
 
-TEST(Adaptive, StreamReusesAnUnchangedFrame) {
+// The streams' small problem: 70x36 layers, a 120x60 retina, 3 gazes x 2 focal depths.
+ProblemSpec stream_spec() {
   ProblemSpec spec;
   spec.stack = optics::LayerStack::with_depths({1.0, 0.4}, {70, 36, 38.0, 19.0});
   spec.retina = {120, 60, 38.0, 19.0};
   spec.gazes = ProblemSpec::horizontal_gazes(-10, 10, 10);
   spec.focal_depths_d = {0.4, 1.0};
   spec.pupil_samples = 3;
+  return spec;
+}
+
+TEST(Adaptive, StreamReusesAnUnchangedFrame) {
+  ProblemSpec spec = stream_spec();
   spec.weight_params.fovea_half_angle_deg = 8.0;
   SolveOptions o;
   o.model = ModelKind::kFast;
@@ -251,12 +257,7 @@ TEST(Adaptive, StreamReusesAnUnchangedFrame) {
 }
 
 TEST(Adaptive, StreamWithFastTargetsSkipsAChangeNoFoveaSees) {
-  ProblemSpec spec;
-  spec.stack = optics::LayerStack::with_depths({1.0, 0.4}, {70, 36, 38.0, 19.0});
-  spec.retina = {120, 60, 38.0, 19.0};
-  spec.gazes = ProblemSpec::horizontal_gazes(-10, 10, 10);
-  spec.focal_depths_d = {0.4, 1.0};
-  spec.pupil_samples = 3;
+  ProblemSpec spec = stream_spec();
   spec.weights = WeightKind::kStep;  // the foveas' rows only (4 deg around each gaze)
   SolveOptions o;
   o.model = ModelKind::kFast;

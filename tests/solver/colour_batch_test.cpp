@@ -20,13 +20,7 @@
 namespace fro::solver {
 namespace {
 
-std::vector<float> random_vector(size_t n, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(0.f, 1.f);
-  std::vector<float> v(n);
-  for (auto& e : v) e = u(rng);
-  return v;
-}
+using testing::random_vector;
 
 ModelSetup setup_of(optics::LayerStack stack, optics::ImageSampling retina, const optics::ViewerModel& eye,
                     const std::vector<double>& focal, int samples, bool step) {

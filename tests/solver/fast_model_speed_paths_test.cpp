@@ -18,9 +18,12 @@
 #include "solver/forward_model.h"
 #include "solver/problem.h"
 #include "solver/ray_geometry.h"
+#include "test_util.h"
 
 namespace fro::solver {
 namespace {
+
+using testing::random_vector;
 
 cv::Mat kernel_mat(const detail::DiskKernel& k) {
   cv::Mat m(k.size, k.size, CV_32FC1);
@@ -81,14 +84,6 @@ std::vector<float> reference_adjoint(const ModelSetup& s, const std::vector<floa
     x.insert(x.end(), xj.ptr<float>(), xj.ptr<float>() + xj.total());
   }
   return x;
-}
-
-std::vector<float> random_vector(size_t n, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(0, 1);
-  std::vector<float> v(n);
-  for (auto& e : v) e = u(rng);
-  return v;
 }
 
 // max |a - b| / max |b|.

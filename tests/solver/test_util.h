@@ -28,6 +28,15 @@ inline cv::Mat texture(int w, int h, int seed = 1, int channels = 1) {
   return img;
 }
 
+// n floats uniform in [0, 1), the same for a seed.
+inline std::vector<float> random_vector(size_t n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  std::vector<float> v(n);
+  for (auto& e : v) e = u(rng);
+  return v;
+}
+
 inline ProblemSpec small_spec(double d0 = 1.6, double d1 = 0.4) {
   ProblemSpec s;
   s.stack = optics::LayerStack::with_depths({d0, d1}, {64, 32, 38.0, 19.0});
