@@ -11,6 +11,7 @@
 
 #include "solver/ray_geometry.h"
 #include "solver/fast_target_renderer.h"
+#include "solver/sart_kernels.h"
 #include "solver/targets.h"
 
 namespace fro::solver {
@@ -303,7 +304,8 @@ struct Solver::Impl {
   ProblemViews views;
   std::unique_ptr<ForwardModel> model;
   std::vector<float> row_weights;   // per row of y (views x kept rows)
-  std::vector<float> inv_row_sums;  // 1 / (P 1), 0 where the row sees nothing
+  // SART's scaling of each row's residual: w / (P 1), 0 where the row sees nothing.
+  std::vector<float> row_scales;
   // SART's step per layer pixel: 1 / (P^T w), 0 where no weighted row sees the pixel; with a prior
   // mu, 1 / (P^T w + mu).
   std::vector<float> col_steps;
@@ -365,9 +367,9 @@ Result<std::unique_ptr<Solver>> Solver::create(const ProblemSpec& spec, const So
                              " weights over this retina); nothing to fit");
     std::vector<float> rs = im.model->row_sums();
     std::vector<float> cs = im.model->column_sums(im.row_weights.data());
-    im.inv_row_sums.resize(rs.size());
+    im.row_scales.resize(rs.size());
     im.col_steps.resize(cs.size());
-    for (size_t i = 0; i < rs.size(); ++i) im.inv_row_sums[i] = rs[i] > 1e-12f ? 1.f / rs[i] : 0.f;
+    for (size_t i = 0; i < rs.size(); ++i) im.row_scales[i] = im.row_weights[i] * (rs[i] > 1e-12f ? 1.f / rs[i] : 0.f);
     const float mu = static_cast<float>(options.prior_weight);
     for (size_t i = 0; i < cs.size(); ++i)
       im.col_steps[i] = mu > 0 ? 1.f / (cs[i] + mu) : (cs[i] > 1e-12f ? 1.f / cs[i] : 0.f);
@@ -404,9 +406,10 @@ void copy_layers(std::vector<cv::Mat>& layers, const optics::LayerStack& stack, 
   }
 }
 
-// Sums term(i, acc) over i in [0, n) for each of C channels (term adds channel c's share to acc[c])
-// in fixed chunks added in chunk order, so the bits are the same whatever the thread count (an
-// OpenMP reduction adds the threads' partial sums in the order they arrive).
+// Sums over i in [0, n) for each of C channels: term(i0, i1, acc) adds the channels' shares of
+// [i0, i1) to acc[c]; the range is cut in fixed chunks added in chunk order, so the bits are the
+// same whatever the thread count (an OpenMP reduction adds the threads' partial sums in the order
+// they arrive).
 template <int kC, typename Term>
 std::vector<double> ordered_sums(std::int64_t n, int C, Term&& term) {
   const int nc = kC > 0 ? kC : C;
@@ -416,8 +419,7 @@ std::vector<double> ordered_sums(std::int64_t n, int C, Term&& term) {
 #pragma omp parallel for schedule(static) if (n > 32768)
   for (std::int64_t k = 0; k < chunks; ++k) {
     double* acc = partial.data() + k * nc;
-    const std::int64_t end = std::min(n, (k + 1) * kChunk);
-    for (std::int64_t i = k * kChunk; i < end; ++i) term(i, acc);
+    term(k * kChunk, std::min(n, (k + 1) * kChunk), acc);
   }
   std::vector<double> total(static_cast<size_t>(nc), 0.0);
   for (std::int64_t k = 0; k < chunks; ++k)
@@ -431,7 +433,7 @@ struct IterationProblem {
   int channels = 1;
   const float* targets = nullptr;  // b[r * C + c]
   const float* row_weights = nullptr;
-  const float* inv_row_sums = nullptr;
+  const float* row_scales = nullptr;  // w / (P 1) per row
   const float* col_steps = nullptr;
   double weight_total = 1;
   const SolveOptions* options = nullptr;
@@ -456,7 +458,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   const std::int64_t rows = P.rows(), cols = P.cols();
   const float* b = pb.targets;
   const float* wr = pb.row_weights;
-  const float* irs = pb.inv_row_sums;
+  const float* row_scales = pb.row_scales;
   const float* ics = pb.col_steps;
   const float lambda = static_cast<float>(o.relaxation);
   // With a prior the correction gains mu (l0 - l), l0 the start of the channel.
@@ -482,14 +484,8 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   // of b - P z (summed in fixed chunks: the same bits for any thread count).
   auto residual = [&](const std::vector<float>& z) {
     P.apply_channels(z.data(), res.data(), C);
-    std::vector<double> acc = ordered_sums<kC>(rows, C, [&](std::int64_t i, double* a) {
-      const float s = wr[i] * irs[i];
-      for (int c = 0; c < C; ++c) {
-        const std::int64_t e = i * C + c;
-        const float r = b[e] - res[e];
-        res[e] = r * s;
-        a[c] += static_cast<double>(wr[i]) * r * r;
-      }
+    std::vector<double> acc = ordered_sums<kC>(rows, C, [&](std::int64_t i0, std::int64_t i1, double* a) {
+      detail::scaled_residual(C, i0, i1, b, wr, row_scales, res.data(), a);
     });
     for (double& v : acc) v = std::sqrt(v / pb.weight_total);
     return acc;
@@ -511,12 +507,21 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
       }
       P.adjoint_channels(res.data(), grad.data(), C);
       // The correction and the clamped step in one pass over the columns.
+      if (n_active == C) {
+        constexpr std::int64_t kBlock = 8192;
+        const std::int64_t blocks = (cols + kBlock - 1) / kBlock;
 #pragma omp parallel for if (cols > 32768)
-      for (std::int64_t i = 0; i < cols; ++i)
-        for (int c = 0; c < C; ++c) {
-          const std::int64_t e = i * C + c;
-          if (active[c]) x[e] = std::clamp(x[e] + lambda * direction(e, i, x), 0.f, 1.f);
-        }
+        for (std::int64_t k = 0; k < blocks; ++k)
+          detail::sart_step(C, k * kBlock, std::min(cols, (k + 1) * kBlock), grad.data(), ics, lambda, mu, mu > 0 ? x0.data() : nullptr,
+                            x.data());
+      } else {  // some channels have converged and stay as they are
+#pragma omp parallel for if (cols > 32768)
+        for (std::int64_t i = 0; i < cols; ++i)
+          for (int c = 0; c < C; ++c) {
+            const std::int64_t e = i * C + c;
+            if (active[c]) x[e] = std::clamp(x[e] + lambda * direction(e, i, x), 0.f, 1.f);
+          }
+      }
       const std::vector<double> next = residual(x);
       for (int c = 0; c < C; ++c) {
         if (!active[c]) continue;
@@ -553,14 +558,15 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
         if (n_active == 0) break;
       }
       P.adjoint_channels(res.data(), grad.data(), C);
-      const std::vector<double> restart_dot = ordered_sums<kC>(cols, C, [&](std::int64_t i, double* a) {
-        for (int c = 0; c < C; ++c) {
-          if (!active[c]) continue;
-          const std::int64_t e = i * C + c;
-          const float xn = std::clamp(extr[e] + lambda * direction(e, i, extr), 0.f, 1.f);
-          x[e] = xn;
-          a[c] += ics[i] > 0 ? static_cast<double>(extr[e] - xn) * (xn - prev[e]) / ics[i] : 0.0;
-        }
+      const std::vector<double> restart_dot = ordered_sums<kC>(cols, C, [&](std::int64_t i0, std::int64_t i1, double* a) {
+        for (std::int64_t i = i0; i < i1; ++i)
+          for (int c = 0; c < C; ++c) {
+            if (!active[c]) continue;
+            const std::int64_t e = i * C + c;
+            const float xn = std::clamp(extr[e] + lambda * direction(e, i, extr), 0.f, 1.f);
+            x[e] = xn;
+            a[c] += ics[i] > 0 ? static_cast<double>(extr[e] - xn) * (xn - prev[e]) / ics[i] : 0.0;
+          }
       });
       for (int c = 0; c < C; ++c) {
         tn[c] = (1 + std::sqrt(1 + 4 * t[c] * t[c])) / 2;
@@ -697,7 +703,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   pb.channels = C;
   pb.targets = C == 1 ? targets.data() : buf.targets.data();
   pb.row_weights = im.row_weights.data();
-  pb.inv_row_sums = im.inv_row_sums.data();
+  pb.row_scales = im.row_scales.data();
   pb.col_steps = im.col_steps.data();
   pb.weight_total = im.weight_total;
   pb.options = &o;
