@@ -11,13 +11,13 @@ namespace fro::solver::detail {
 namespace {
 
 void scaled_residual_scalar(int C, std::int64_t r0, std::int64_t r1, const float* b, const float* row_weight,
-                            const float* row_scale, float* res, double* sq) {
+                            const float* row_scale, const float* product, float* res, double* sq) {
   for (std::int64_t r = r0; r < r1; ++r) {
     const float s = row_scale[r];
     const double w = row_weight[r];
     for (int c = 0; c < C; ++c) {
       const std::int64_t e = r * C + c;
-      const float d = b[e] - res[e];
+      const float d = b[e] - product[e];
       res[e] = d * s;
       sq[c] += w * d * d;
     }
@@ -86,7 +86,7 @@ std::int64_t sart_step_avx2(int C, std::int64_t i0, std::int64_t i1, const float
 }  // namespace
 
 void scaled_residual(int C, std::int64_t r0, std::int64_t r1, const float* b, const float* row_weight, const float* row_scale,
-                     float* res, double* sq) {
+                     const float* product, float* res, double* sq) {
 #ifdef __AVX2__
   if (C == 1 || C == 3) {
     // Lane accumulators, folded into sq in a fixed order at the end: value l of a block of 8 * C
@@ -100,7 +100,7 @@ void scaled_residual(int C, std::int64_t r0, std::int64_t r1, const float* b, co
         const std::int64_t e = r * C + 8 * k;
         const __m256 w = C == 1 ? w8 : _mm256_permutevar8x32_ps(w8, row_lanes3(k));
         const __m256 s = C == 1 ? s8 : _mm256_permutevar8x32_ps(s8, row_lanes3(k));
-        const __m256 d = _mm256_sub_ps(_mm256_loadu_ps(b + e), _mm256_loadu_ps(res + e));
+        const __m256 d = _mm256_sub_ps(_mm256_loadu_ps(b + e), _mm256_loadu_ps(product + e));
         _mm256_storeu_ps(res + e, _mm256_mul_ps(d, s));
         add_weighted_squares(w, d, acc[2 * k], acc[2 * k + 1]);
       }
@@ -108,11 +108,11 @@ void scaled_residual(int C, std::int64_t r0, std::int64_t r1, const float* b, co
     alignas(32) double lanes[24];
     for (int k = 0; k < 2 * C; ++k) _mm256_store_pd(lanes + 4 * k, acc[k]);
     for (int l = 0; l < 8 * C; ++l) sq[l % C] += lanes[l];
-    scaled_residual_scalar(C, r, r1, b, row_weight, row_scale, res, sq);
+    scaled_residual_scalar(C, r, r1, b, row_weight, row_scale, product, res, sq);
     return;
   }
 #endif
-  scaled_residual_scalar(C, r0, r1, b, row_weight, row_scale, res, sq);
+  scaled_residual_scalar(C, r0, r1, b, row_weight, row_scale, product, res, sq);
 }
 
 void sart_step(int C, std::int64_t i0, std::int64_t i1, const float* grad, const float* col_step, float lambda, float mu,

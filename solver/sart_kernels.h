@@ -10,12 +10,13 @@
 
 namespace fro::solver::detail {
 
-// Rows [r0, r1) of C interleaved channels, with res[r * C + c] holding (P z) on entry:
-//   res = (b - P z) * row_scale[r]                     (SART's scaled residual, in place)
-//   sq[c] += row_weight[r] * (b - P z)^2, in double    (the weighted squared residual)
-// The order of the additions depends on (r0, r1) and C only, never on threads.
+// Rows [r0, r1) of C interleaved channels, value e = r * C + c, with product = P z:
+//   res[e] = (b[e] - product[e]) * row_scale[r]             (SART's scaled residual)
+//   sq[c] += row_weight[r] * (b[e] - product[e])^2, in double (the weighted squared residual)
+// res may be product (in place). The order of the additions depends on (r0, r1) and C only, never
+// on threads.
 void scaled_residual(int C, std::int64_t r0, std::int64_t r1, const float* b, const float* row_weight, const float* row_scale,
-                     float* res, double* sq);
+                     const float* product, float* res, double* sq);
 
 // Columns [i0, i1): x[e] = clamp(x[e] + lambda * d, 0, 1), e = i * C + c, with SART's correction
 // d = grad[e] * col_step[i] (mu = 0), or d = (grad[e] + mu (x0[e] - x[e])) * col_step[i] (a pull of

@@ -265,10 +265,10 @@ Result<MemoryEstimate> estimate_memory(const ProblemSpec& spec, const SolveOptio
   samples = o.method == Method::kLfs ? 1 : static_cast<double>(spec.pupil_samples) * spec.pupil_samples;
   MemoryEstimate m;
   m.targets_bytes = static_cast<std::uint64_t>(rows * channels * 4);
-  // Per channel the residual (scaled in place) and the interleaved copy of the targets, row sums,
-  // row weights, kept rows; layers, gradient, column sums, previous and extrapolated iterates per
-  // channel; one retina-sized image per render.
-  m.work_bytes = static_cast<std::uint64_t>(rows * 4 * (2 * channels + 2) + estimated_rows_per_view(spec, o) * 8 + cols * 4 * (6 * channels + 8) +
+  // Per channel the product, the scaled residual and the interleaved copy of the targets, row
+  // scales, row weights, kept rows; layers, the layers of the kept product, gradient, column sums,
+  // previous and extrapolated iterates per channel; one retina-sized image per render.
+  m.work_bytes = static_cast<std::uint64_t>(rows * 4 * (3 * channels + 2) + estimated_rows_per_view(spec, o) * 8 + cols * 4 * (7 * channels + 8) +
                                             static_cast<double>(spec.retina.pixel_count()) * 4 * 4);
   if (o.method != Method::kBlend) {
     if (o.model == ModelKind::kFast) {
@@ -294,6 +294,12 @@ namespace {
 // same problem, and fresh vectors of rows x channels floats cost their page faults every frame.
 struct IterationBuffers {
   std::vector<float> x, targets, res, grad, x0, prev, extr;
+  // P x of the layers the last solve ended on (x_of_product, product_channels channels): a stream
+  // warm-started from them begins with that product instead of computing it again (one apply of
+  // the six a 5-iteration realtime frame makes). Reused only when the start equals x_of_product
+  // bit for bit, so the result is the same as without it.
+  std::vector<float> product, x_of_product;
+  int product_channels = 0;
 };
 }  // namespace
 
@@ -466,10 +472,14 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   std::vector<float>& x = buf.x;
   std::vector<float>& x0 = buf.x0;
   if (mu > 0) x0 = x;
-  // res holds P z, then in place the scaled residual SART's adjoint takes: one pass over the rows
+  // product holds P z, res the scaled residual SART's adjoint takes: one pass over the rows
   // per iteration instead of three (the rows outnumber the layer pixels 7 to 1 in the offline case).
-  std::vector<float>&res = buf.res, &grad = buf.grad, &prev = buf.prev, &extr = buf.extr;
-  res.resize(static_cast<size_t>(rows * C));  // both overwritten in full by the products
+  std::vector<float>&res = buf.res, &product = buf.product, &grad = buf.grad, &prev = buf.prev, &extr = buf.extr;
+  // The start's product is known when the previous solve ended on these very layers.
+  const bool start_product_known = buf.product_channels == C && product.size() == static_cast<size_t>(rows * C) && buf.x_of_product == x;
+  buf.product_channels = 0;  // invalid until this solve ends
+  res.resize(static_cast<size_t>(rows * C));  // overwritten in full by the residual
+  product.resize(static_cast<size_t>(rows * C));  // and the products
   grad.resize(static_cast<size_t>(cols * C));
   std::vector<ChannelOutcome> out(static_cast<size_t>(C));
   std::vector<char> active(static_cast<size_t>(C), 1);
@@ -480,12 +490,13 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
     active[c] = 0;
     --n_active;
   };
-  // residual(z): res = W M (b - P z), SART's scaled residual; returns per channel the weighted RMS
-  // of b - P z (summed in fixed chunks: the same bits for any thread count).
-  auto residual = [&](const std::vector<float>& z) {
-    P.apply_channels(z.data(), res.data(), C);
+  // residual(z): product = P z (unless known), res = W M (b - P z), SART's scaled residual; returns
+  // per channel the weighted RMS of b - P z (summed in fixed chunks: the same bits for any thread
+  // count).
+  auto residual = [&](const std::vector<float>& z, bool product_known = false) {
+    if (!product_known) P.apply_channels(z.data(), product.data(), C);
     std::vector<double> acc = ordered_sums<kC>(rows, C, [&](std::int64_t i0, std::int64_t i1, double* a) {
-      detail::scaled_residual(C, i0, i1, b, wr, row_scales, res.data(), a);
+      detail::scaled_residual(C, i0, i1, b, wr, row_scales, product.data(), res.data(), a);
     });
     for (double& v : acc) v = std::sqrt(v / pb.weight_total);
     return acc;
@@ -495,7 +506,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
     return mu > 0 ? (grad[e] + mu * (x0[e] - z[e])) * ics[i] : grad[e] * ics[i];
   };
 
-  std::vector<double> rms = residual(x);
+  std::vector<double> rms = residual(x, start_product_known);
   for (int c = 0; c < C; ++c) out[c].history.push_back(rms[c]);
   int it = 0;
   if (o.solver == SolverKind::kSart) {
@@ -593,6 +604,9 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
     for (int c = 0; c < C; ++c)
       if (out[c].iterations > 0) out[c].history.push_back(last[c]);
   }
+  // Every path ends with the residual of x: product is P x.
+  buf.x_of_product = x;
+  buf.product_channels = C;
   return out;
 }
 }  // namespace

@@ -25,18 +25,22 @@ TEST(SartKernelsTest, ScaledResidualMatchesTheFormula) {
     for (const Range& rg : kRanges) {
       const std::int64_t n = 1000;
       const std::vector<float> b = random_vector(n * C, 1), w = random_vector(n, 2), s = random_vector(n, 3);
-      std::vector<float> res = random_vector(n * C, 4), want = res;
+      const std::vector<float> product = random_vector(n * C, 4);
+      // In place (res is the product) and out of place (res starts as something else).
+      for (bool in_place : {true, false}) {
+      std::vector<float> res = in_place ? product : random_vector(n * C, 9), want = res;
       std::vector<double> sq(C, 0.5), want_sq(C, 0.5);
       for (std::int64_t r = rg.from; r < rg.to; ++r)
         for (int c = 0; c < C; ++c) {
           const std::int64_t e = r * C + c;
-          const float d = b[e] - want[e];
+          const float d = b[e] - product[e];
           want[e] = d * s[r];
           want_sq[c] += static_cast<double>(w[r]) * d * d;
         }
-      scaled_residual(C, rg.from, rg.to, b.data(), w.data(), s.data(), res.data(), sq.data());
+      scaled_residual(C, rg.from, rg.to, b.data(), w.data(), s.data(), in_place ? res.data() : product.data(), res.data(), sq.data());
       for (std::int64_t e = 0; e < n * C; ++e) ASSERT_EQ(res[e], want[e]) << "C " << C << " value " << e;
       for (int c = 0; c < C; ++c) EXPECT_NEAR(sq[c], want_sq[c], 1e-12 * std::max(1.0, want_sq[c])) << "C " << C << " channel " << c;
+      }
     }
   }
 }
@@ -46,9 +50,9 @@ TEST(SartKernelsTest, ScaledResidualSumIsTheSameBitsEveryCall) {
   const std::vector<float> b = random_vector(n * 3, 5), w = random_vector(n, 6), s = random_vector(n, 7), p = random_vector(n * 3, 8);
   std::vector<double> first;
   for (int k = 0; k < 3; ++k) {
-    std::vector<float> res = p;
+    std::vector<float> res(p.size());
     std::vector<double> sq(3, 0.0);
-    scaled_residual(3, 0, n, b.data(), w.data(), s.data(), res.data(), sq.data());
+    scaled_residual(3, 0, n, b.data(), w.data(), s.data(), p.data(), res.data(), sq.data());
     if (k == 0) first = sq;
     else EXPECT_EQ(sq, first);
   }
