@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <set>
 
 #include <opencv2/imgcodecs.hpp>
@@ -160,6 +161,47 @@ Result<Scene> Scene::from_rgbd(cv::Mat color, const cv::Mat& depth_d, std::optio
   return scene;
 }
 
+namespace {
+// The lowest and highest value of a float image and whether all are finite, in one pass. Why not
+// cv::minMaxLoc + cv::checkRange: a stream validates every frame, and those two passes took about
+// 4 % of a realtime frame on two 700 x 350 planes.
+struct ValueRange {
+  float lo = 0, hi = 0;
+  bool finite = true;
+};
+ValueRange value_range(const cv::Mat& m) {
+  // Eight lanes each, so that the loop vectorises; v * 0 is 0 for every finite v and NaN otherwise.
+  constexpr int kLanes = 8;
+  float lo[kLanes], hi[kLanes], poison[kLanes];
+  std::fill(lo, lo + kLanes, std::numeric_limits<float>::infinity());
+  std::fill(hi, hi + kLanes, -std::numeric_limits<float>::infinity());
+  std::fill(poison, poison + kLanes, 0.f);
+  const int n = m.cols * m.channels();
+  for (int r = 0; r < m.rows; ++r) {
+    const float* p = m.ptr<float>(r);
+    int i = 0;
+    for (; i + kLanes <= n; i += kLanes)
+      for (int k = 0; k < kLanes; ++k) {
+        const float v = p[i + k];
+        lo[k] = v < lo[k] ? v : lo[k];
+        hi[k] = v > hi[k] ? v : hi[k];
+        poison[k] += v * 0.f;
+      }
+    for (; i < n; ++i) {
+      const float v = p[i];
+      lo[0] = v < lo[0] ? v : lo[0];
+      hi[0] = v > hi[0] ? v : hi[0];
+      poison[0] += v * 0.f;
+    }
+  }
+  ValueRange out;
+  out.lo = *std::min_element(lo, lo + kLanes);
+  out.hi = *std::max_element(hi, hi + kLanes);
+  for (float p : poison) out.finite = out.finite && p == 0.f;
+  return out;
+}
+}  // namespace
+
 Status validate(const Scene& scene) {
   if (scene.planes.empty()) return InvalidArgument("scene: has no planes");
   for (size_t i = 0; i < scene.planes.size(); ++i) {
@@ -175,15 +217,14 @@ Status validate(const Scene& scene) {
       return InvalidArgument(n + ".depth_d: must be finite and >= 0 diopters, got " + std::to_string(p.depth_d));
     if (p.fov_deg && !(p.fov_deg->first > 0 && p.fov_deg->first < 180 && p.fov_deg->second > 0 && p.fov_deg->second < 180))
       return InvalidArgument(n + ".fov_deg: must be in (0, 180) deg");
-    double lo, hi;
-    cv::minMaxLoc(p.color.reshape(1), &lo, &hi);
-    if (!std::isfinite(lo) || !std::isfinite(hi) || cv::checkRange(p.color) == false)
-      return InvalidArgument(n + ": image holds NaN or infinite values");
-    if (lo < 0 || hi > 1) return InvalidArgument(n + ": image values must lie in [0, 1], got [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    const ValueRange colour = value_range(p.color);
+    if (!colour.finite) return InvalidArgument(n + ": image holds NaN or infinite values");
+    if (colour.lo < 0 || colour.hi > 1)
+      return InvalidArgument(n + ": image values must lie in [0, 1], got [" + std::to_string(colour.lo) + ", " + std::to_string(colour.hi) + "]");
     if (!p.alpha.empty()) {
-      if (!cv::checkRange(p.alpha)) return InvalidArgument(n + ": alpha holds NaN or infinite values");
-      cv::minMaxLoc(p.alpha, &lo, &hi);
-      if (lo < 0 || hi > 1) return InvalidArgument(n + ": alpha must lie in [0, 1]");
+      const ValueRange alpha = value_range(p.alpha);
+      if (!alpha.finite) return InvalidArgument(n + ": alpha holds NaN or infinite values");
+      if (alpha.lo < 0 || alpha.hi > 1) return InvalidArgument(n + ": alpha must lie in [0, 1]");
     }
   }
   return Status::Ok();

@@ -3,6 +3,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -87,6 +88,44 @@ TEST_F(SceneFileTest, LoadsAnRgbdPairAsDepthSlices) {
   ASSERT_EQ(s->planes.size(), 2u);
   EXPECT_NEAR(s->depths_d().front(), 0.5, 1e-6);
   EXPECT_NEAR(s->depths_d().back(), 1.5, 1e-6);
+}
+
+// Bad pixel values anywhere in a plane (a vector lane or the row's tail, colour or alpha) are
+// refused with what is wrong; good ones at the range's ends pass.
+TEST(SceneValidateTest, NamesNonFiniteAndOutOfRangeValuesWhereverTheyLie) {
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  struct Case {
+    bool in_alpha;
+    int channels, row, col;  // 61 columns: col 60 lies in the tail past the last group of eight
+    float value;
+    const char* expected;  // empty: valid
+  };
+  const Case cases[] = {
+      {false, 1, 3, 5, nan, "NaN or infinite"},  {false, 3, 7, 60, nan, "NaN or infinite"},
+      {false, 1, 0, 60, inf, "NaN or infinite"}, {false, 3, 31, 0, -inf, "NaN or infinite"},
+      {false, 1, 9, 9, 1.5f, "must lie in [0, 1]"}, {false, 3, 2, 60, -0.25f, "must lie in [0, 1]"},
+      {true, 1, 4, 60, nan, "alpha holds NaN"},  {true, 3, 4, 4, 1.01f, "alpha must lie in [0, 1]"},
+      {false, 3, 5, 60, 1.f, ""},                {true, 1, 5, 6, 0.f, ""},
+  };
+  for (const Case& c : cases) {
+    ScenePlane p;
+    p.color = cv::Mat(32, 61, CV_32FC(c.channels), cv::Scalar::all(0.5));
+    p.alpha = cv::Mat(32, 61, CV_32FC1, cv::Scalar(1));
+    p.depth_d = 1;
+    if (c.in_alpha) p.alpha.at<float>(c.row, c.col) = c.value;
+    else p.color.ptr<float>(c.row)[c.col * c.channels + c.channels - 1] = c.value;
+    Scene scene;
+    scene.planes = {p};
+    const Status st = validate(scene);
+    const std::string what = std::string(c.in_alpha ? "alpha " : "colour ") + std::to_string(c.value) + " at " + std::to_string(c.row) +
+                             "," + std::to_string(c.col);
+    if (*c.expected == 0) {
+      EXPECT_TRUE(st.ok()) << what << ": " << st.to_string();
+    } else {
+      EXPECT_EQ(st.code(), ErrorCode::kInvalidArgument) << what;
+      EXPECT_NE(st.message().find(c.expected), std::string::npos) << what << ": " << st.to_string();
+    }
+  }
 }
 
 TEST(TargetTest, TheFrontOpaquePlaneOccludesTheBackOne) {
