@@ -746,6 +746,7 @@ class FastModel final : public ForwardModel {
     const std::int64_t L = num_layers(), G = static_cast<std::int64_t>(group_views_.size()), R = rows_per_view();
     ScratchLease lease(*this, C);
     Scratch& sc = lease.get();
+    prepare_adjoint(sc);
     // Splat targets: a layer and a range of focus groups, at least as many targets as threads. Each
     // image (group, layer) is written by one thread, its views in family order, whatever the split.
     const bool parallel = rows() > 32768;
@@ -898,9 +899,23 @@ class FastModel final : public ForwardModel {
   struct WorkItem {
     int target, row;
   };
+  // A float image left uninitialised: the blurred layers are written on their touched spans before
+  // any warp reads them (the spans hold every bilinear neighbour a tap reads), so only the padding
+  // past the image, the zero pixel, is cleared. Why: a stream's fast targets build a model per
+  // changed plane and gaze every frame, and zeroing its blurred images took about a quarter of
+  // the targets' time.
+  struct FloatImage {
+    std::unique_ptr<float[]> values;
+    float* data() { return values.get(); }
+    const float* data() const { return values.get(); }
+  };
   struct Scratch {
-    int channels = 1;                                    // interleaved channels of every image
-    std::vector<std::vector<float>> blurred, acc, corr;  // [group * L + layer]
+    int channels = 1;                  // interleaved channels of every image
+    std::vector<FloatImage> blurred;   // [group * L + layer]
+    // The adjoint's splat images (zero outside the touched spans) and whole-layer correlations,
+    // made by the first adjoint: a model that only applies (the fast targets) never needs them.
+    bool adjoint_ready = false;
+    std::vector<std::vector<float>> acc, corr;
   };
   // Borrows a scratch set for one call (calls from several threads each get their own).
   class ScratchLease {
@@ -1064,19 +1079,29 @@ class FastModel final : public ForwardModel {
     s->channels = C;
     const size_t L = layers_.size(), G = group_views_.size();
     s->blurred.resize(G * L);
-    s->acc.resize(G * L);
-    s->corr.resize(G * L);
     for (size_t t = 0; t < G * L; ++t) {
       const LayerGeometry& lg = layers_[t % L];
-      // The padding past W*H stays 0: the zero pixel. C > 1 adds a vector's width past it, where
-      // the 3-channel warp's 4-float loads end.
-      const size_t extra = C > 1 ? 4 : 0;
-      s->blurred[t].assign(lg.padded() * C + extra, 0.f);
-      s->acc[t].assign(lg.padded() * C + extra, 0.f);
-      if (!kernels_[t].direct) s->corr[t].assign(static_cast<size_t>(lg.width) * lg.height * C, 0.f);
+      const size_t image = static_cast<size_t>(lg.width) * lg.height * C;
+      s->blurred[t].values.reset(new float[scratch_image_floats(lg, C)]);
+      std::fill(s->blurred[t].data() + image, s->blurred[t].data() + scratch_image_floats(lg, C), 0.f);
     }
     return s;
   }
+  void prepare_adjoint(Scratch& s) const {
+    if (s.adjoint_ready) return;
+    const size_t L = layers_.size(), G = group_views_.size();
+    s.acc.resize(G * L);
+    s.corr.resize(G * L);
+    for (size_t t = 0; t < G * L; ++t) {
+      const LayerGeometry& lg = layers_[t % L];
+      s.acc[t].assign(scratch_image_floats(lg, s.channels), 0.f);
+      if (!kernels_[t].direct) s.corr[t].assign(static_cast<size_t>(lg.width) * lg.height * s.channels, 0.f);
+    }
+    s.adjoint_ready = true;
+  }
+  // Floats of a scratch image: the layer, the zero pixel's padding past W*H, and for C > 1 a
+  // vector's width past that, where the 3-channel warp's 4-float loads end.
+  static size_t scratch_image_floats(const LayerGeometry& lg, int C) { return lg.padded() * C + (C > 1 ? 4 : 0); }
 
   static float sample(const float* img, std::int32_t index, std::int32_t sx, std::int32_t sy, float fx, float fy) {
     const float* p = img + index;

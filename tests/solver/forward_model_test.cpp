@@ -77,6 +77,11 @@ struct AdjointCase {
   bool precompute;
   bool step;
 };
+// Named fields: gtest's default printer dumps the struct's bytes, padding included, which valgrind
+// reports as uninitialised.
+void PrintTo(const AdjointCase& c, std::ostream* os) {
+  *os << to_string(c.kind) << (c.precompute ? " precomputed" : " matrix-free") << (c.step ? " step" : " uniform");
+}
 class AdjointTest : public ::testing::TestWithParam<AdjointCase> {};
 
 TEST_P(AdjointTest, InnerProductsAgree) {
