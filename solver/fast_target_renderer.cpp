@@ -31,23 +31,14 @@ bool all_transparent(const ScenePlane& p) { return !p.alpha.empty() && cv::count
 // Sets mask(r, c) to 1 where `now` differs from `before` in any channel (mask: CV_8UC1, the
 // image's size, or'ed into), counting the pixels it newly set, and whether any value of `now` is
 // positive (`any_positive`, optional); returns false when a value of `now` lies outside [0, 1] or
-// is NaN. One pass over both images: cheaper than validate()'s range checks
-// and a compare, and what an incremental frame needs of them (its structure was validated before).
+// is not finite (what an incremental frame needs of validate(): its structure was validated before).
 bool mark_changes(const cv::Mat& now, const cv::Mat& before, cv::Mat& mask, std::int64_t* count, bool* any_positive) {
   const int ch = now.channels(), n = now.cols * ch;
-  bool in_range = true, positive = false;
+  const ValueRange range = value_range(now);
+  if (any_positive) *any_positive = range.hi > 0.f;
   for (int r = 0; r < now.rows; ++r) {
     const float* a = now.ptr<float>(r);
     const float* b = before.ptr<float>(r);
-    // Branch-free over the row (it vectorizes): NaN fails v >= 0.
-    int bad = 0, pos = 0;
-    for (int i = 0; i < n; ++i) {
-      const float v = a[i];
-      bad |= static_cast<int>(!(v >= 0.f)) | static_cast<int>(v > 1.f);
-      pos |= static_cast<int>(v > 0.f);
-    }
-    in_range = in_range && bad == 0;
-    positive = positive || pos != 0;
     if (std::memcmp(a, b, static_cast<size_t>(n) * sizeof(float)) == 0) continue;  // a row without changes
     std::uint8_t* m = mask.ptr<std::uint8_t>(r);
     for (int c = 0; c < now.cols; ++c) {
@@ -56,8 +47,7 @@ bool mark_changes(const cv::Mat& now, const cv::Mat& before, cv::Mat& mask, std:
       if (d && !m[c]) m[c] = 1, ++*count;
     }
   }
-  if (any_positive) *any_positive = positive;
-  return in_range;
+  return range.finite && range.lo >= 0.f && range.hi <= 1.f;
 }
 
 // Front-to-back compositing, one step: a plane adds its premultiplied colour times what the planes

@@ -54,6 +54,16 @@ struct Scene {
 // colours outside [0, 1] (after conversion) and bad fields of view; names the plane.
 Status validate(const Scene& scene);
 
+namespace detail {
+// The lowest and highest value of a CV_32F image (any channel count) and whether every value is
+// finite, in one vectorised pass (validate() and the stream's change tracking run it every frame).
+struct ValueRange {
+  float lo = 0, hi = 0;
+  bool finite = true;
+};
+ValueRange value_range(const cv::Mat& image);
+}  // namespace detail
+
 // Reads a scene file. Errors name the file and the field: "s.json: planes[0].depth_d: is NaN".
 Result<Scene> load_scene(const std::string& json_path);
 // The same from parsed JSON; `base_dir` resolves image paths; `what` names the source.

@@ -220,6 +220,16 @@ TEST(FastTargetRenderer, RefusesBadInputAndKeepsItsFrame) {
   nan_depth.planes[0].depth_d = std::nan("");
   EXPECT_FALSE(r->render(nan_depth, 1).ok());
   EXPECT_FALSE(r->render(Scene{}, 1).ok());
+  // Bad pixels in a frame of the same structure (the incremental path's own range check).
+  for (float bad_value : {std::nanf(""), 1.5f, -0.5f}) {
+    Scene bad_pixel = a;
+    bad_pixel.planes[0].color = a.planes[0].color.clone();
+    bad_pixel.planes[0].color.at<float>(20, 47) = bad_value;
+    auto refused = r->render(bad_pixel, 1);
+    ASSERT_FALSE(refused.ok()) << bad_value;
+    EXPECT_EQ(refused.status().code(), ErrorCode::kInvalidArgument) << bad_value;
+    EXPECT_NE(refused.status().message().find("planes[0]"), std::string::npos) << refused.status().message();
+  }
   EXPECT_TRUE(same_bits(r->targets(), kept));  // refused frames change nothing
   auto rep = r->render(a, 1);
   ASSERT_TRUE(rep.ok());
