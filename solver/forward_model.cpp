@@ -1150,25 +1150,11 @@ class FastModel final : public ForwardModel {
 #ifdef __AVX2__
       if (C == 3) {
         std::int64_t r = r0;
-        if (j0 == 0) {
-          // 8 rows at a time, channel by channel with sample8's gathers (indices times 3, plus c):
-          // the taps and weights loaded once for 3 channels, the 3 channels of a pixel on one line.
-          for (; r + 8 <= r1; r += 8) {
-            Vec8 acc[3];
-            for (std::int64_t k = 0; k < nl; ++k) {
-              std::int32_t i3[8];
-              for (int l = 0; l < 8; ++l) i3[l] = idx[k][r + l] * 3;
-              for (int c = 0; c < 3; ++c) {
-                const Vec8 s = sample8(img[k] + c, i3, sx[k], sy[k], fxs[k] + r, fys[k] + r);
-                acc[c] = k == 0 ? s : acc[c] + s;
-              }
-            }
-            float* out = yv + r * 3;
-            for (int l = 0; l < 8; ++l) out[3 * l] = acc[0][l], out[3 * l + 1] = acc[1][l], out[3 * l + 2] = acc[2][l];
-          }
-        }
         // A pixel's 3 channels in one 4-float register (the fourth lane reads the next pixel and is
-        // never stored: the next row overwrites it, and the block's last row stores 3 floats).
+        // never stored: the next row overwrites it, and the block's last row stores 3 floats). Why
+        // not 8 rows at a time with gathers, channel by channel: four 4-float loads per pixel beat
+        // twelve gathered floats (apply 6.4 against 8.5 ms at the realtime size, measured
+        // alternately in one session; docs/PERFORMANCE.md).
         for (; r < r1; ++r) {
           __m128 acc = sample3(img[0], idx[0][r], sx[0], sy[0], fxs[0][r], fys[0][r]);
           for (std::int64_t k = 1; k < nl; ++k) acc = _mm_add_ps(acc, sample3(img[k], idx[k][r], sx[k], sy[k], fxs[k][r], fys[k][r]));
