@@ -412,6 +412,20 @@ void copy_layers(std::vector<cv::Mat>& layers, const optics::LayerStack& stack, 
   }
 }
 
+// Copies layer images of C channels (as x holds them) to x, clamped to [0, 1].
+void copy_clamped_layers(const std::vector<cv::Mat>& layers, int C, float* x) {
+  std::int64_t off = 0;
+  for (const cv::Mat& m : layers) {
+    for (int r = 0; r < m.rows; ++r) {
+      const float* row = m.ptr<float>(r);
+      float* xr = x + (off + static_cast<std::int64_t>(r) * m.cols) * C;
+      const std::int64_t n = static_cast<std::int64_t>(m.cols) * C;
+      for (std::int64_t i = 0; i < n; ++i) xr[i] = std::clamp(row[i], 0.f, 1.f);
+    }
+    off += static_cast<std::int64_t>(m.rows) * m.cols;
+  }
+}
+
 // Sums over i in [0, n) for each of C channels: term(i0, i1, acc) adds the channels' shares of
 // [i0, i1) to acc[c]; the range is cut in fixed chunks added in chunk order, so the bits are the
 // same whatever the thread count (an OpenMP reduction adds the threads' partial sums in the order
@@ -633,17 +647,28 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   StartKind start = warm_start ? StartKind::kWarm : o.start;
   if (start == StartKind::kAuto) start = StartKind::kBlend;
   std::vector<cv::Mat> layers;
+  const std::vector<cv::Mat>* warm_same_channels = nullptr;  // a warm start x reads directly
   if (o.method == Method::kBlend || start == StartKind::kBlend) {
     FRO_ASSIGN_OR_RETURN(layers, linear_blend(scene, spec.stack));
   } else if (start == StartKind::kWarm) {
     const std::vector<cv::Mat>& warm = warm_start ? *warm_start : o.warm_start;
     FRO_RETURN_IF_ERROR(detail::check_layers(warm, spec.stack, "warm_start"));
-    for (const auto& w : warm) {
-      cv::Mat m;
-      if (w.channels() == channels) m = w.clone();
-      else if (w.channels() == 1) cv::merge(std::vector<cv::Mat>{w, w, w}, m);
-      else cv::cvtColor(w, m, cv::COLOR_BGR2GRAY);
-      layers.push_back(cv::max(cv::min(m, 1.0), 0.0));
+    for (size_t j = 0; j < warm.size(); ++j)
+      if (!detail::value_range(warm[j]).finite)
+        return InvalidArgument("warm_start: layer " + std::to_string(j) + " holds NaN or infinite values");
+    if (warm.front().channels() == channels) {
+      // The common case, a stream's previous layers: read into x clamped in one pass below (a
+      // clone, a min and a max of them cost about 2 ms per realtime frame); `layers` only
+      // receives the result.
+      warm_same_channels = &warm;
+      for (const auto& w : warm) layers.emplace_back(w.rows, w.cols, w.type());
+    } else {
+      for (const auto& w : warm) {
+        cv::Mat m;
+        if (w.channels() == 1) cv::merge(std::vector<cv::Mat>{w, w, w}, m);
+        else cv::cvtColor(w, m, cv::COLOR_BGR2GRAY);
+        layers.push_back(cv::max(cv::min(m, 1.0), 0.0));
+      }
     }
   } else {
     const double v = start == StartKind::kHalf ? 0.5 : 0.0;
@@ -703,14 +728,18 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   IterationBuffers& buf = im.buffers;
   std::vector<float>& x = buf.x;
   x.resize(static_cast<size_t>(cols) * C);  // overwritten in full below
-  if (C == 1) {
+  if (warm_same_channels) {
+    copy_clamped_layers(*warm_same_channels, C, x.data());
+  } else if (C == 1) {
     detail::pack_channel(layers, 0, spec.stack, x.data());
   } else {
+    copy_layers(layers, spec.stack, C, x.data(), /*to_x=*/true);
+  }
+  if (C > 1) {
     buf.targets.resize(targets.size());
 #pragma omp parallel for if (rows > 32768)
     for (std::int64_t r = 0; r < rows; ++r)
       for (int c = 0; c < C; ++c) buf.targets[static_cast<size_t>(r * C + c)] = targets[static_cast<size_t>(c * rows + r)];
-    copy_layers(layers, spec.stack, C, x.data(), /*to_x=*/true);
   }
   IterationProblem pb;
   pb.model = &P;

@@ -1,6 +1,8 @@
 // Solvers, methods and the stability-at-the-extremes list of issue 3.
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include "solver/baseline/bench_scenes.h"
 #include "solver/metrics.h"
 #include "solver/render.h"
@@ -111,6 +113,30 @@ TEST(SolveTest, WarmStartWithNoIterationsReturnsTheStart) {
   auto cont = (*more)->solve(plane_scene(), &first->layers);
   ASSERT_TRUE(cont.ok());
   EXPECT_NEAR(cont->summary.residual_history.front(), first->summary.residual_history.back(), 1e-6);
+}
+
+// A warm start is clamped into [0, 1] as it is read, and one holding NaN is refused naming the layer.
+TEST(SolveTest, AWarmStartIsClampedAndANonFiniteOneRefused) {
+  auto solver = Solver::create(small_spec(), quick(0));
+  ASSERT_TRUE(solver.ok());
+  auto first = (*solver)->solve(plane_scene());
+  ASSERT_TRUE(first.ok());
+  std::vector<cv::Mat> wild = {first->layers[0] * 3 - 1, first->layers[1].clone()};
+  auto clamped = (*solver)->solve(plane_scene(), &wild);
+  ASSERT_TRUE(clamped.ok()) << clamped.status().to_string();
+  double lo, hi;
+  cv::minMaxLoc(clamped->layers[0], &lo, &hi);
+  EXPECT_GE(lo, 0.0);
+  EXPECT_LE(hi, 1.0);
+  EXPECT_LT(lo, 1e-9);  // the start went below 0 somewhere, and was clamped there
+  cv::Mat want = cv::max(cv::min(wild[0], 1.0), 0.0);
+  EXPECT_EQ(cv::norm(clamped->layers[0], want, cv::NORM_INF), 0.0);
+  std::vector<cv::Mat> bad = {first->layers[0].clone(), first->layers[1].clone()};
+  bad[1].at<float>(3, 4) = std::numeric_limits<float>::quiet_NaN();
+  auto refused = (*solver)->solve(plane_scene(), &bad);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), ErrorCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("warm_start: layer 1"), std::string::npos) << refused.status().to_string();
 }
 
 TEST(SolveTest, CancelEndsTheSolveAsData) {
