@@ -151,6 +151,7 @@ nlohmann::json AdaptivePlan::to_json() const {
           {"focal_depths_d", focal_depths_d},
           {"samples_needed_per_focus_and_layer", samples_needed},
           {"pupil_samples", pupil_samples},
+          {"pupil_samples_by_focus_layer", spec.pupil_samples_by_focus_layer},
           {"candidate_gazes_deg", cg},
           {"gazes_deg", gz},
           {"channels", channels},
@@ -220,31 +221,42 @@ Result<AdaptivePlan> plan_adaptive(const Scene& scene, const ProblemSpec& spec, 
   }
   plan.spec.focal_depths_d = plan.focal_depths_d;
 
-  // Pupil samples from the blur radius, per kept focus and layer.
+  // Pupil samples from the blur radius, per kept focus and layer, at most the full problem's count
+  // there (its pupil_samples_by_focus_layer row for that depth, or pupil_samples).
+  auto full_row = [&](double f) {
+    for (size_t a = 0; a < spec.focal_depths_d.size(); ++a)
+      if (spec.focal_depths_d[a] == f) return layer_pupil_samples(spec, a);
+    return layer_pupil_samples(spec, spec.focal_depths_d.size());  // an auto focal set: pupil_samples everywhere
+  };
   int needed_max = 1;
   double max_blur_rad = 0;
+  std::vector<std::vector<int>> full_rows;
   for (double f : plan.focal_depths_d) {
     std::vector<int> row;
-    for (const optics::Layer& layer : spec.stack.layers) {
-      const int n = std::min(std::max(o.min_pupil_samples, pupil_samples_for_blur(blur_radius_layer_px(spec.eye, layer, f),
-                                                                                 o.samples_per_blur_px, spec.pupil_samples)),
-                             std::max(1, spec.pupil_samples));
+    full_rows.push_back(full_row(f));
+    for (size_t j = 0; j < spec.stack.layers.size(); ++j) {
+      const optics::Layer& layer = spec.stack.layers[j];
+      const int full = full_rows.back()[j];
+      const int n = std::min(std::max(o.min_pupil_samples,
+                                      pupil_samples_for_blur(blur_radius_layer_px(spec.eye, layer, f), o.samples_per_blur_px, full)),
+                             full);
       row.push_back(n);
       needed_max = std::max(needed_max, n);
       max_blur_rad = std::max(max_blur_rad, spec.eye.pupil_radius_m * std::abs(layer.depth_d - f));
     }
     plan.samples_needed.push_back(row);
   }
-  plan.pupil_samples = o.select_pupil_samples ? needed_max : spec.pupil_samples;
+  // The derived problem takes each kept focus's row (pupil_samples: the largest, which bounds them
+  // and which the exact targets use); without the choice, the full problem's rows of the kept depths.
+  const std::vector<std::vector<int>>& used = o.select_pupil_samples ? plan.samples_needed : full_rows;
+  plan.pupil_samples = 1;
+  bool rows_differ = false;
+  for (const auto& row : used)
+    for (int n : row) plan.pupil_samples = std::max(plan.pupil_samples, n), rows_differ = rows_differ || n != used.front().front();
+  if (!o.select_pupil_samples) plan.pupil_samples = spec.pupil_samples;
   plan.spec.pupil_samples = plan.pupil_samples;
-  bool per_view_differs = false;
-  for (const auto& row : plan.samples_needed)
-    for (int n : row) per_view_differs = per_view_differs || n != needed_max;
-  if (o.select_pupil_samples && per_view_differs)
-    plan.limits.push_back("pupil samples: the API takes one count per problem (ProblemSpec::pupil_samples), so the largest need (" +
-                          std::to_string(needed_max) +
-                          ") is used for every focus and layer; per-focus counts need ProblemSpec to carry samples per focal depth "
-                          "(View::samples already can), per-layer counts need the models to take samples per (view, layer)");
+  plan.spec.pupil_samples_by_focus_layer.clear();
+  if (rows_differ || !spec.pupil_samples_by_focus_layer.empty()) plan.spec.pupil_samples_by_focus_layer = used;
 
   // Empty views: with step weights, a gaze whose fovea sees nothing is skipped.
   plan.candidate_gazes = spec.gazes;
@@ -293,9 +305,18 @@ Result<AdaptivePlan> plan_adaptive(const Scene& scene, const ProblemSpec& spec, 
 
   plan.full_rows = weighted_row_count(spec) * static_cast<std::int64_t>(plan.candidate_focal_d.size() * spec.gazes.size());
   plan.rows = weighted_row_count(plan.spec) * static_cast<std::int64_t>(plan.focal_depths_d.size() * plan.gazes.size());
-  const double full_samples = static_cast<double>(optics::pupil_samples(spec.eye.pupil_radius_m, spec.pupil_samples).size());
-  const double samples = static_cast<double>(optics::pupil_samples(spec.eye.pupil_radius_m, plan.pupil_samples).size());
-  plan.work_ratio = plan.full_rows > 0 ? (static_cast<double>(plan.rows) * samples) / (static_cast<double>(plan.full_rows) * full_samples) : 1.0;
+  // Samples summed over the layers, averaged over the focal depths: what a row costs the exact model.
+  auto mean_layer_samples = [&](const ProblemSpec& p, size_t focal_count) {
+    double total = 0;
+    for (size_t a = 0; a < focal_count; ++a)
+      for (int n : layer_pupil_samples(p, a)) total += static_cast<double>(optics::pupil_samples(p.eye.pupil_radius_m, n).size());
+    return focal_count > 0 ? total / static_cast<double>(focal_count) : 0.0;
+  };
+  const double full_samples = mean_layer_samples(spec, plan.candidate_focal_d.size());
+  const double samples = mean_layer_samples(plan.spec, plan.focal_depths_d.size());
+  plan.work_ratio = plan.full_rows > 0 && full_samples > 0
+                        ? (static_cast<double>(plan.rows) * samples) / (static_cast<double>(plan.full_rows) * full_samples)
+                        : 1.0;
   return plan;
 }
 

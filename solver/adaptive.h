@@ -6,6 +6,8 @@
 //                  scene lies in its cell (the candidates are the full problem's focal set)
 //   pupil samples  per layer and focus from the blur radius rho |d_j - f| in layer pixels, so that
 //                  neighbouring samples land about one layer pixel apart
+//                  (ProblemSpec::pupil_samples_by_focus_layer; the models sample each layer of a
+//                  view on its own grid, View::layer_samples)
 //   rows           only rows that carry weight: step weights drop the rest already; with acuity
 //                  weights the lightest rows leave the solve while together they carry at most
 //                  max_dropped_weight_share of a view's weight (WeightParams::min_row_weight)
@@ -18,7 +20,7 @@
 //                  (detail::FastTargetRenderer)
 //
 // What the solver's API cannot express yet is reported in `AdaptivePlan::limits`, with the hook it
-// needs (per-view pupil samples, per-view kept rows for tile skipping).
+// needs (per-view kept rows for tile skipping).
 #pragma once
 
 #include <cstdint>
@@ -103,15 +105,17 @@ struct AdaptivePlan {
   DepthHistogram histogram;
   std::vector<double> candidate_focal_d, focal_content_fraction;  // per candidate
   std::vector<double> focal_depths_d;                              // kept
-  // Needed pupil samples per side, [kept focus][layer], from the blur radius.
+  // Needed pupil samples per side, [kept focus][layer], from the blur radius; with the pupil-sample
+  // choice, spec.pupil_samples_by_focus_layer (left empty when every entry is the same).
   std::vector<std::vector<int>> samples_needed;
-  int pupil_samples = 0;  // what the problem uses: the API takes one count, so the largest need
+  int pupil_samples = 0;  // spec.pupil_samples: the largest need (the exact targets use it)
   std::vector<optics::Gaze> candidate_gazes, gazes;
   int channels = 3;
   // Acuity weights: the floor chosen (0: none) and the share of a view's weight its dropped rows carry.
   double min_row_weight = 0, dropped_weight_share = 0;
   std::int64_t full_rows = 0, rows = 0;  // weighted rows of the full and the derived problem
-  // Work relative to the full problem (rows x pupil samples), a model-independent estimate.
+  // Work relative to the full problem (rows x pupil samples summed over the layers), a
+  // model-independent estimate (the exact model's cost; the fast model's blur is per layer too).
   double work_ratio = 1;
   std::vector<std::string> limits;  // what could not be modelled away, and the solver hook it needs
   std::vector<std::string> notes;   // choices the plan declined, and why

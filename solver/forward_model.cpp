@@ -33,6 +33,22 @@ View eye_view(const optics::ViewerModel& eye, const optics::Gaze& gaze, double f
   return v;
 }
 
+View eye_view(const optics::ViewerModel& eye, const optics::Gaze& gaze, double focus_d, const std::vector<int>& samples_per_layer) {
+  if (samples_per_layer.empty()) return eye_view(eye, gaze, focus_d, 1);
+  const int largest = *std::max_element(samples_per_layer.begin(), samples_per_layer.end());
+  View v = eye_view(eye, gaze, focus_d, largest);
+  if (std::all_of(samples_per_layer.begin(), samples_per_layer.end(), [&](int n) { return n == largest; })) return v;
+  for (int n : samples_per_layer) v.layer_samples.push_back(optics::pupil_samples(eye.pupil_radius_m, n));
+  return v;
+}
+
+const std::vector<optics::PupilSample>& scene_samples(const View& view) {
+  const std::vector<optics::PupilSample>* best = view.layer_samples.empty() ? &view.samples : &view.layer_samples.front();
+  for (const auto& ls : view.layer_samples)
+    if (ls.size() > best->size()) best = &ls;
+  return *best;
+}
+
 std::string to_string(ModelKind kind) { return kind == ModelKind::kExact ? "exact" : "fast"; }
 
 Result<ModelKind> parse_model_kind(const std::string& t) {
@@ -48,6 +64,12 @@ Status validate(const ModelSetup& s) {
   for (size_t i = 0; i < s.views.size(); ++i) {
     const View& v = s.views[i];
     if (v.samples.empty()) return InvalidArgument("model: view " + std::to_string(i) + " has no pupil samples");
+    if (!v.layer_samples.empty() && v.layer_samples.size() != s.stack.layers.size())
+      return InvalidArgument("model: view " + std::to_string(i) + " layer_samples has " + std::to_string(v.layer_samples.size()) +
+                             " entries for " + std::to_string(s.stack.layers.size()) + " layers (or leave it empty)");
+    for (size_t j = 0; j < v.layer_samples.size(); ++j)
+      if (v.layer_samples[j].empty())
+        return InvalidArgument("model: view " + std::to_string(i) + " layer_samples[" + std::to_string(j) + "] has no pupil samples");
     if (!std::isfinite(v.focus_d) || v.focus_d < 0)
       return InvalidArgument("model: view " + std::to_string(i) + " focus_d must be finite and >= 0");
     if (!v.pupil.allFinite() || !v.rotation.allFinite())
@@ -111,11 +133,21 @@ double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-// The per-sample, per-layer plane maps of every view: maps[(s * L) + j].
-struct ViewMaps {
+// The plane maps of every view, per layer and pupil sample: layers[j].maps[s] for the samples of
+// layer j (View::samples_of_layer), each of weight 1 / N_j.
+//
+// Why each layer may take its own samples: optics.md's retinal value of additive layers is
+// r = sum_j P(a,k,j) l_j, where row P(a,k,j) is the mean over pupil samples of layer j's value
+// where the sample's ray hits it: each term is its own estimate of the mean over the pupil disk,
+// and nothing in optics.md ties the terms to one grid. A layer near the focus has a footprint of
+// a pixel or less, which a few samples cover; the far layer's wide disk needs the fine grid.
+struct LayerMaps {
   std::vector<PlaneMap> maps;
-  int samples = 0;
   float sample_weight = 1.f;
+};
+struct ViewMaps {
+  std::vector<LayerMaps> layers;
+  int max_samples = 0;  // the most samples of any layer
 };
 
 std::vector<ViewMaps> build_view_maps(const ModelSetup& s) {
@@ -123,11 +155,15 @@ std::vector<ViewMaps> build_view_maps(const ModelSetup& s) {
   const size_t L = s.stack.layers.size();
   for (const View& v : s.views) {
     ViewMaps vm;
-    vm.samples = static_cast<int>(v.samples.size());
-    vm.sample_weight = 1.f / vm.samples;
-    for (const auto& smp : v.samples)
-      for (size_t j = 0; j < L; ++j)
-        vm.maps.push_back(detail::make_plane_map(v, smp, s.retina, s.stack.layers[j].depth_d, s.stack.layers[j].sampling));
+    vm.layers.resize(L);
+    for (size_t j = 0; j < L; ++j) {
+      const auto& samples = v.samples_of_layer(j);
+      LayerMaps& lm = vm.layers[j];
+      lm.sample_weight = 1.f / static_cast<float>(samples.size());
+      for (const auto& smp : samples)
+        lm.maps.push_back(detail::make_plane_map(v, smp, s.retina, s.stack.layers[j].depth_d, s.stack.layers[j].sampling));
+      vm.max_samples = std::max(vm.max_samples, static_cast<int>(samples.size()));
+    }
     out.push_back(std::move(vm));
   }
   return out;
@@ -158,9 +194,10 @@ void merged_row(const ModelSetup& setup, const std::vector<std::int64_t>& offset
     const auto& ls = setup.stack.layers[j].sampling;
     sc.taps.clear();
     int cmin = ls.width, cmax = -1, rmin = ls.height, rmax = -1;
-    for (int s = 0; s < vm.samples; ++s) {
+    const LayerMaps& lm = vm.layers[j];
+    for (const PlaneMap& pm : lm.maps) {
       double c, r;
-      if (!vm.maps[s * L + j].map(cr, rr, &c, &r)) continue;
+      if (!pm.map(cr, rr, &c, &r)) continue;
       BilinearTap t = detail::bilinear_tap(c, r, ls.width, ls.height);
       if (t.index < 0) continue;
       sc.taps.push_back(t);
@@ -170,7 +207,7 @@ void merged_row(const ModelSetup& setup, const std::vector<std::int64_t>& offset
     }
     if (sc.taps.empty()) continue;
     const int pw = cmax - cmin + 1, ph = rmax - rmin + 1;
-    const float w = vm.sample_weight;
+    const float w = lm.sample_weight;
     if (static_cast<std::int64_t>(pw) * ph <= 4096) {
       sc.patch.assign(static_cast<size_t>(pw) * ph, 0.f);
       for (const auto& t : sc.taps) {
@@ -253,7 +290,8 @@ class ExactModel final : public ForwardModel {
     std::uint64_t b = 0;
     for (const auto& blk : blocks_)
       b += (blk.run_ptr.capacity() + blk.val_ptr.capacity()) * 8 + blk.runs.capacity() * sizeof(Run) + blk.val.capacity() * 4;
-    for (const auto& m : maps_) b += m.maps.capacity() * sizeof(PlaneMap);
+    for (const auto& m : maps_)
+      for (const auto& lm : m.layers) b += lm.maps.capacity() * sizeof(PlaneMap);
     return b;
   }
 
@@ -526,13 +564,17 @@ class ExactModel final : public ForwardModel {
     const int W = setup_.retina.width;
     const double cr = pixel % W, rr = pixel / W;
     const size_t L = setup_.stack.layers.size();
-    for (int s = 0; s < vm.samples; ++s)
+    // Sample by sample, the layers of each (the order of the one-sampling model, whose bits a view
+    // without per-layer samples keeps); a layer with fewer samples drops out after its last.
+    for (int s = 0; s < vm.max_samples; ++s)
       for (size_t j = 0; j < L; ++j) {
+        const LayerMaps& lm = vm.layers[j];
+        if (s >= static_cast<int>(lm.maps.size())) continue;
         const auto& ls = setup_.stack.layers[j].sampling;
         double c, rw;
-        if (!vm.maps[s * L + j].map(cr, rr, &c, &rw)) continue;
+        if (!lm.maps[static_cast<size_t>(s)].map(cr, rr, &c, &rw)) continue;
         const BilinearTap t = detail::bilinear_tap(c, rw, ls.width, ls.height);
-        if (t.index >= 0) fn(layer_offsets_[j], t, vm.sample_weight);
+        if (t.index >= 0) fn(layer_offsets_[j], t, lm.sample_weight);
       }
   }
   float free_row_apply(std::int64_t r, const float* x) const {
@@ -587,14 +629,17 @@ class FastModel final : public ForwardModel {
   explicit FastModel(ModelSetup setup) : ForwardModel(std::move(setup)) {
     const double t0 = now_s();
     const size_t L = setup_.stack.layers.size();
-    // Focus groups: views sharing focus and pupil samples share the blur kernels.
+    // Focus groups: views sharing focus and every layer's pupil samples share the blur kernels.
+    auto same_samples = [](const std::vector<optics::PupilSample>& a, const std::vector<optics::PupilSample>& b) {
+      return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](auto& p, auto& q) { return p.sx == q.sx && p.sy == q.sy; });
+    };
     for (const View& v : setup_.views) {
       int g = -1;
       for (size_t k = 0; k < group_views_.size(); ++k) {
         const View& o = setup_.views[group_views_[k]];
-        if (o.focus_d == v.focus_d && o.samples.size() == v.samples.size() &&
-            std::equal(o.samples.begin(), o.samples.end(), v.samples.begin(),
-                       [](auto& a, auto& b) { return a.sx == b.sx && a.sy == b.sy; })) {
+        bool same = o.focus_d == v.focus_d;
+        for (size_t j = 0; j < L && same; ++j) same = same_samples(o.samples_of_layer(j), v.samples_of_layer(j));
+        if (same) {
           g = static_cast<int>(k);
           break;
         }
@@ -615,8 +660,14 @@ class FastModel final : public ForwardModel {
       lg.zero_index = ls.width * ls.height;
       layers_.push_back(lg);
     }
+    // Each (group, layer) kernel is the footprint of that layer's samples.
     for (int rep : group_views_)
-      for (size_t j = 0; j < L; ++j) kernels_.push_back(make_kernel(detail::disk_blur_kernel(setup_.views[rep], setup_.stack.layers[j])));
+      for (size_t j = 0; j < L; ++j) {
+        View layer_view = setup_.views[rep];
+        layer_view.samples = layer_view.samples_of_layer(j);
+        layer_view.layer_samples.clear();
+        kernels_.push_back(make_kernel(detail::disk_blur_kernel(layer_view, setup_.stack.layers[j])));
+      }
     build_taps();
     build_spans();
     setup_seconds_ = now_s() - t0;
@@ -1336,7 +1387,9 @@ std::uint64_t estimate_model_bytes(ModelKind kind, const ModelSetup& setup) {
   // Exact, matrix-free: the plane maps only (rows are traced on the fly); the precomputed rows are
   // added by the model itself only when they fit its budget.
   double maps = 0;
-  for (const auto& v : setup.views) maps += static_cast<double>(v.samples.size()) * L * sizeof(PlaneMap);
+  for (const auto& v : setup.views)
+    for (size_t j = 0; j < setup.stack.layers.size(); ++j)
+      maps += static_cast<double>(v.samples_of_layer(j).size()) * sizeof(PlaneMap);
   return static_cast<std::uint64_t>(maps + cols * 4 * 16);
 }
 

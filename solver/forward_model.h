@@ -27,10 +27,26 @@ struct View {
   double focus_d = 0;
   optics::Vec3 pupil = optics::Vec3::Zero();
   optics::Mat3 rotation = optics::Mat3::Identity();
+  // The view's pupil sampling: every layer's, unless layer_samples gives the layer its own.
   std::vector<optics::PupilSample> samples{{0.0, 0.0}};
+  // Per layer (empty: `samples` for every layer): layer j's footprint is the mean over
+  // layer_samples[j] (weight 1 / N_j). A layer near the focus has a small footprint that few
+  // samples cover; a far one needs more (solver/adaptive.h).
+  std::vector<std::vector<optics::PupilSample>> layer_samples;
+
+  const std::vector<optics::PupilSample>& samples_of_layer(size_t layer) const {
+    return layer_samples.empty() ? samples : layer_samples[layer];
+  }
 };
-// The eye's view for a gaze and focus.
+// The eye's view for a gaze and focus, `pupil_samples` per side on every layer.
 View eye_view(const optics::ViewerModel& eye, const optics::Gaze& gaze, double focus_d, int pupil_samples);
+// The same with a count per layer (samples_per_layer[j] per side on layer j, one entry per layer):
+// `samples` is the largest count's grid; layer_samples stays empty when every count is the same, so
+// such a view is the one of the overload above.
+View eye_view(const optics::ViewerModel& eye, const optics::Gaze& gaze, double focus_d, const std::vector<int>& samples_per_layer);
+// The samples a view's exact targets use: the scene has no layers, so the largest per-layer
+// sampling (the finest estimate of the pupil's mean that the view takes anywhere), or `samples`.
+const std::vector<optics::PupilSample>& scene_samples(const View& view);
 
 enum class ModelKind { kExact, kFast };
 std::string to_string(ModelKind kind);

@@ -92,6 +92,24 @@ Status validate(const ProblemSpec& s) {
     return InvalidArgument("auto_focal_count: must be in [1, 256], got " + std::to_string(s.auto_focal_count));
   if (s.pupil_samples < 1 || s.pupil_samples > 64)
     return InvalidArgument("pupil_samples: must be in [1, 64], got " + std::to_string(s.pupil_samples));
+  if (!s.pupil_samples_by_focus_layer.empty()) {
+    const auto& by = s.pupil_samples_by_focus_layer;
+    if (s.focal_depths_d.empty())
+      return InvalidArgument("pupil_samples_by_focus_layer: needs explicit focal_depths_d (its rows follow them)");
+    if (by.size() != s.focal_depths_d.size())
+      return InvalidArgument("pupil_samples_by_focus_layer: has " + std::to_string(by.size()) + " rows for " +
+                             std::to_string(s.focal_depths_d.size()) + " focal depths");
+    for (size_t a = 0; a < by.size(); ++a) {
+      const std::string at = "pupil_samples_by_focus_layer[" + std::to_string(a) + "]";
+      if (by[a].size() != s.stack.layers.size())
+        return InvalidArgument(at + ": has " + std::to_string(by[a].size()) + " entries for " +
+                               std::to_string(s.stack.layers.size()) + " layers");
+      for (size_t j = 0; j < by[a].size(); ++j)
+        if (by[a][j] < 1 || by[a][j] > s.pupil_samples)
+          return InvalidArgument(at + "[" + std::to_string(j) + "]: must be in [1, pupil_samples = " + std::to_string(s.pupil_samples) +
+                                 "], got " + std::to_string(by[a][j]));
+    }
+  }
   FRO_RETURN_IF_ERROR(validate(s.weight_params));
   // Indices are int32: refuse sizes beyond them before anything is allocated.
   std::int64_t cols = 0;
@@ -100,6 +118,11 @@ Status validate(const ProblemSpec& s) {
     return ResourceExhausted("problem: " + std::to_string(cols) + " layer pixels / " +
                              std::to_string(s.retina.pixel_count()) + " retinal pixels exceed 32-bit indices");
   return Status::Ok();
+}
+
+std::vector<int> layer_pupil_samples(const ProblemSpec& spec, size_t focal_index) {
+  if (focal_index < spec.pupil_samples_by_focus_layer.size()) return spec.pupil_samples_by_focus_layer[focal_index];
+  return std::vector<int>(spec.stack.layers.size(), spec.pupil_samples);
 }
 
 std::vector<double> resolve_focal_depths(const ProblemSpec& spec, const Scene* scene) {
@@ -152,7 +175,7 @@ nlohmann::json to_json(const ProblemSpec& s) {
   }
   nlohmann::json gazes = nlohmann::json::array();
   for (const auto& g : s.gazes) gazes.push_back({g.theta_x_deg, g.theta_y_deg});
-  return {
+  nlohmann::json out = {
       {"rig", {{"layers", layers}, {"blend", s.stack.blend == optics::LayerBlend::kAdditive ? "additive" : "attenuating"}}},
       {"eye",
        {{"pupil_radius_m", s.eye.pupil_radius_m}, {"retina_distance_m", s.eye.retina_distance_m},
@@ -166,6 +189,9 @@ nlohmann::json to_json(const ProblemSpec& s) {
        {{"fovea_half_angle_deg", s.weight_params.fovea_half_angle_deg}, {"mar0_deg", s.weight_params.mar0_deg},
         {"mar_slope", s.weight_params.mar_slope}, {"min_row_weight", s.weight_params.min_row_weight}}},
   };
+  // Only when set: files without per-layer counts stay as they were.
+  if (!s.pupil_samples_by_focus_layer.empty()) out["pupil_samples_by_focus_layer"] = s.pupil_samples_by_focus_layer;
+  return out;
 }
 
 Result<ProblemSpec> problem_from_json(const nlohmann::json& json, const std::string& path) {
@@ -177,11 +203,24 @@ Result<ProblemSpec> problem_from_json(const nlohmann::json& json, const std::str
   const nlohmann::json& gazes = top.array("gazes_deg");
   std::vector<double> focus = top.numbers("focal_depths_d", {0, 1000});
   s.pupil_samples = top.integer_or("pupil_samples", 11, {1, 64});
+  const nlohmann::json by_focus_layer = top.has("pupil_samples_by_focus_layer") ? top.array("pupil_samples_by_focus_layer") : nlohmann::json::array();
   std::string weights = top.string_or("weights", "step");
   const nlohmann::json wp = top.has("weight_params") ? top.object("weight_params") : nlohmann::json::object();
   FRO_RETURN_IF_ERROR(top.finish().with_context(path));
   FRO_ASSIGN_OR_RETURN(s.weights, parse_weight_kind(weights));
   s.focal_depths_d = focus;
+  for (size_t a = 0; a < by_focus_layer.size(); ++a) {
+    const std::string at = "pupil_samples_by_focus_layer[" + std::to_string(a) + "]";
+    if (!by_focus_layer[a].is_array()) return ParseError(path + ": " + at + ": must be an array of per-layer counts");
+    std::vector<int> row;
+    for (size_t j = 0; j < by_focus_layer[a].size(); ++j) {
+      const nlohmann::json& n = by_focus_layer[a][j];
+      if (!n.is_number_integer() || n.get<std::int64_t>() < 1 || n.get<std::int64_t>() > 64)
+        return ParseError(path + ": " + at + "[" + std::to_string(j) + "]: must be an integer in [1, 64], got " + n.dump());
+      row.push_back(n.get<int>());
+    }
+    s.pupil_samples_by_focus_layer.push_back(std::move(row));
+  }
   {
     JsonFields f(rig, "rig");
     const nlohmann::json& layers = f.array("layers");

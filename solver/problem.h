@@ -49,6 +49,11 @@ struct ProblemSpec {
   std::vector<double> focal_depths_d;
   int auto_focal_count = 5;
   int pupil_samples = 11;  // N of the N x N grid clipped to the pupil disk; 1 = pinhole
+  // Optional per focal depth and layer: pupil_samples_by_focus_layer[a][j] per side for layer j of
+  // the views focused at focal_depths_d[a] (needs explicit focal_depths_d; one row per depth, one
+  // entry per layer, each in [1, pupil_samples]: pupil_samples stays the largest count, which the
+  // exact targets and the memory estimate use). Empty: pupil_samples everywhere.
+  std::vector<std::vector<int>> pupil_samples_by_focus_layer;
   WeightKind weights = WeightKind::kStep;
   WeightParams weight_params;
   // Memory the solve may use (targets, model, work buffers). 0: 75 % of physical memory.
@@ -61,6 +66,10 @@ struct ProblemSpec {
 // that the sizes stay within int32 indices. Memory against the budget is checked by the solver's
 // estimate (solve.h), which knows the method and the model.
 Status validate(const ProblemSpec& spec);
+
+// Pupil samples per side of each layer for the views at focal index `focal_index`: the row of
+// pupil_samples_by_focus_layer, or pupil_samples for every layer.
+std::vector<int> layer_pupil_samples(const ProblemSpec& spec, size_t focal_index);
 
 // The focal set: spec.focal_depths_d if given, else the auto set (scene may be null).
 std::vector<double> resolve_focal_depths(const ProblemSpec& spec, const Scene* scene);

@@ -54,11 +54,14 @@ void render_scene_pixels(const Scene& scene, std::pair<double, double> default_f
     }
     planes.push_back(std::move(pp));
   }
-  const size_t S = view.samples.size(), P = planes.size(), n = pixels.size();
+  // The target sees the scene, not the layers: no per-layer count applies, so it takes the view's
+  // finest sampling (scene_samples: the largest per-layer count), the one the full problem uses.
+  const std::vector<optics::PupilSample>& samples = scene_samples(view);
+  const size_t S = samples.size(), P = planes.size(), n = pixels.size();
   std::vector<PlaneMap> maps(S * P);
   for (size_t s = 0; s < S; ++s)
     for (size_t k = 0; k < P; ++k)
-      maps[s * P + k] = make_plane_map(view, view.samples[s], retina, planes[k].depth_d, planes[k].sampling);
+      maps[s * P + k] = make_plane_map(view, samples[s], retina, planes[k].depth_d, planes[k].sampling);
   const float sw = 1.f / static_cast<float>(S);
 #pragma omp parallel for schedule(dynamic, 256) if (n * S > 65536)
   for (std::int64_t i = 0; i < static_cast<std::int64_t>(n); ++i) {

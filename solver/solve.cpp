@@ -211,8 +211,8 @@ ProblemViews build_views(const ProblemSpec& spec, const SolveOptions& o, const s
   }
   std::vector<optics::Gaze> gazes = spec.gazes;
   if (o.method == Method::kRo) gazes = {{0, 0}};
-  for (double f : focal)
-    for (const auto& g : gazes) pv.views.push_back(eye_view(spec.eye, g, f, spec.pupil_samples));
+  for (size_t a = 0; a < focal.size(); ++a)
+    for (const auto& g : gazes) pv.views.push_back(eye_view(spec.eye, g, focal[a], layer_pupil_samples(spec, a)));
   const std::vector<float> w = retinal_weights(spec.retina, spec.weights, spec.weight_params);
   // Rows of weight zero (step) or under the floor (min_row_weight, for acuity weights) leave the problem.
   const float floor = static_cast<float>(spec.weight_params.min_row_weight);
