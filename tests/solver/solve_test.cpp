@@ -285,31 +285,35 @@ TEST(SolveTest, AStreamOfFastTargetsSolvesAsFreshSolversDoAndRendersOnlyTheChang
 // A solve warm-started from the layers the previous solve ended on begins with that solve's last
 // product; any other start computes its own. Both must give what a fresh solver gives.
 TEST(SolveTest, AWarmStartReusesTheLastProductOnlyForTheLayersItBelongsTo) {
-  ProblemSpec spec = small_spec();
-  SolveOptions o = quick(3);
-  o.model = ModelKind::kFast;
-  const Scene scene = plane_scene(0.7);
-  auto stream = Solver::create(spec, o);
-  ASSERT_TRUE(stream.ok()) << stream.status().to_string();
-  auto first = (*stream)->solve(scene);
-  ASSERT_TRUE(first.ok()) << first.status().to_string();
-  std::vector<cv::Mat> nudged;
-  for (const cv::Mat& l : first->layers) nudged.push_back(cv::min(l + 0.01, 1.0));
-  for (const std::vector<cv::Mat>* start : {&first->layers, &nudged}) {
-    const std::vector<cv::Mat> warm = *start;  // the stream's next solve replaces nothing the caller holds
-    auto streamed = (*stream)->solve(scene, &warm);
-    auto fresh_solver = Solver::create(spec, o);
-    ASSERT_TRUE(streamed.ok() && fresh_solver.ok());
-    auto fresh = (*fresh_solver)->solve(scene, &warm);
-    ASSERT_TRUE(fresh.ok());
-    const bool same_start = start == &first->layers;
-    ASSERT_FALSE(streamed->summary.residual_history.empty());
-    EXPECT_EQ(streamed->summary.residual_history, fresh->summary.residual_history) << (same_start ? "reused" : "nudged");
-    for (size_t j = 0; j < fresh->layers.size(); ++j)
-      EXPECT_EQ(cv::norm(streamed->layers[j], fresh->layers[j], cv::NORM_INF), 0.0) << (same_start ? "reused" : "nudged") << ", layer " << j;
-    // The start's residual is the previous solve's last one when the start is its end.
-    if (same_start) {
-      EXPECT_EQ(streamed->summary.residual_history.front(), first->summary.residual_history.back());
+  for (SolverKind kind : {SolverKind::kSart, SolverKind::kFista}) {
+    SCOPED_TRACE(to_string(kind));
+    ProblemSpec spec = small_spec();
+    SolveOptions o = quick(3);
+    o.model = ModelKind::kFast;
+    o.solver = kind;
+    const Scene scene = plane_scene(0.7);
+    auto stream = Solver::create(spec, o);
+    ASSERT_TRUE(stream.ok()) << stream.status().to_string();
+    auto first = (*stream)->solve(scene);
+    ASSERT_TRUE(first.ok()) << first.status().to_string();
+    std::vector<cv::Mat> nudged;
+    for (const cv::Mat& l : first->layers) nudged.push_back(cv::min(l + 0.01, 1.0));
+    for (const std::vector<cv::Mat>* start : {&first->layers, &nudged}) {
+      const std::vector<cv::Mat> warm = *start;  // the stream's next solve replaces nothing the caller holds
+      auto streamed = (*stream)->solve(scene, &warm);
+      auto fresh_solver = Solver::create(spec, o);
+      ASSERT_TRUE(streamed.ok() && fresh_solver.ok());
+      auto fresh = (*fresh_solver)->solve(scene, &warm);
+      ASSERT_TRUE(fresh.ok());
+      const bool same_start = start == &first->layers;
+      ASSERT_FALSE(streamed->summary.residual_history.empty());
+      EXPECT_EQ(streamed->summary.residual_history, fresh->summary.residual_history) << (same_start ? "reused" : "nudged");
+      for (size_t j = 0; j < fresh->layers.size(); ++j)
+        EXPECT_EQ(cv::norm(streamed->layers[j], fresh->layers[j], cv::NORM_INF), 0.0) << (same_start ? "reused" : "nudged") << ", layer " << j;
+      // The start's residual is the previous solve's last one when the start is its end.
+      if (same_start) {
+        EXPECT_EQ(streamed->summary.residual_history.front(), first->summary.residual_history.back());
+      }
     }
   }
 }
