@@ -154,6 +154,10 @@ TEST(PerLayerSamples, FewerSamplesOnALayerMakeASmallerExactModel) {
   ASSERT_TRUE(A && B);
   EXPECT_LT(B->memory_bytes(), A->memory_bytes());
   EXPECT_LT(estimate_model_bytes(ModelKind::kExact, mixed), estimate_model_bytes(ModelKind::kExact, all5));
+  // The estimate before building stays an upper bound of what the matrix-free model holds.
+  const auto free = build(ModelKind::kExact, mixed, false);
+  ASSERT_TRUE(free);
+  EXPECT_GE(estimate_model_bytes(ModelKind::kExact, mixed), free->memory_bytes());
 }
 
 TEST(PerLayerSamples, EyeViewWithOneCountIsThePlainView) {
