@@ -55,7 +55,8 @@ void render_scene_pixels(const Scene& scene, std::pair<double, double> default_f
     planes.push_back(std::move(pp));
   }
   // The target sees the scene, not the layers: no per-layer count applies, so it takes the view's
-  // finest sampling (scene_samples: the largest per-layer count), the one the full problem uses.
+  // finest sampling (scene_samples: its largest per-layer count), the best estimate of the pupil's
+  // mean the view takes anywhere.
   const std::vector<optics::PupilSample>& samples = scene_samples(view);
   const size_t S = samples.size(), P = planes.size(), n = pixels.size();
   std::vector<PlaneMap> maps(S * P);
