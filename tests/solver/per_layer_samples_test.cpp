@@ -64,6 +64,11 @@ struct ModelCase {
   bool precompute;
   bool step;
 };
+// Named fields: gtest's default printer dumps the struct's bytes, padding included, which valgrind
+// reports as uninitialised.
+void PrintTo(const ModelCase& c, std::ostream* os) {
+  *os << to_string(c.kind) << (c.precompute ? " precomputed" : " matrix-free") << (c.step ? " step" : " uniform");
+}
 std::string case_name(const ::testing::TestParamInfo<ModelCase>& info) {
   return to_string(info.param.kind) + (info.param.precompute ? "_precomputed" : "_free") + (info.param.step ? "_step" : "_uniform");
 }

@@ -122,9 +122,13 @@ TEST_P(UsbUmockdevUnplug, MidMoveReconnectsAfterReplugAndReReadsState) {
   ASSERT_TRUE(m.ok()) << m.status().to_string();
   std::thread cable([this, bus_first] {
     std::this_thread::sleep_for(std::chrono::milliseconds(40));
-    if (bus_first) ASSERT_TRUE(usb_->remove().ok());
+    if (bus_first) {
+      ASSERT_TRUE(usb_->remove().ok());
+    }
     fw_->unplug();
-    if (!bus_first) ASSERT_TRUE(usb_->remove().ok());
+    if (!bus_first) {
+      ASSERT_TRUE(usb_->remove().ok());
+    }
     std::this_thread::sleep_for(std::chrono::milliseconds(150));
     ASSERT_TRUE(usb_->add().ok());
     fw_->replug();
