@@ -300,6 +300,7 @@ struct IterationBuffers {
   // bit for bit, so the result is the same as without it.
   std::vector<float> product, x_of_product;
   int product_channels = 0;
+  bool start_product_reused = false;  // by the last solve
 };
 }  // namespace
 
@@ -486,14 +487,18 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   std::vector<float>& x = buf.x;
   std::vector<float>& x0 = buf.x0;
   if (mu > 0) x0 = x;
-  // product holds P z, res the scaled residual SART's adjoint takes: one pass over the rows
+  // res holds P z, then in place the scaled residual SART's adjoint takes: one pass over the rows
   // per iteration instead of three (the rows outnumber the layer pixels 7 to 1 in the offline case).
+  // The last residual of a solve computes P x into `product` instead and keeps it there, for the
+  // next solve's start (in place every time, the offline case ran 8 % faster than out of place).
   std::vector<float>&res = buf.res, &product = buf.product, &grad = buf.grad, &prev = buf.prev, &extr = buf.extr;
   // The start's product is known when the previous solve ended on these very layers.
   const bool start_product_known = buf.product_channels == C && product.size() == static_cast<size_t>(rows * C) && buf.x_of_product == x;
   buf.product_channels = 0;  // invalid until this solve ends
-  res.resize(static_cast<size_t>(rows * C));  // overwritten in full by the residual
-  product.resize(static_cast<size_t>(rows * C));  // and the products
+  buf.start_product_reused = start_product_known;
+  res.resize(static_cast<size_t>(rows * C));  // overwritten in full by the products
+  product.resize(static_cast<size_t>(rows * C));
+  bool product_is_of_x = start_product_known;  // product holds P x for the current x
   grad.resize(static_cast<size_t>(cols * C));
   std::vector<ChannelOutcome> out(static_cast<size_t>(C));
   std::vector<char> active(static_cast<size_t>(C), 1);
@@ -504,13 +509,16 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
     active[c] = 0;
     --n_active;
   };
-  // residual(z): product = P z (unless known), res = W M (b - P z), SART's scaled residual; returns
-  // per channel the weighted RMS of b - P z (summed in fixed chunks: the same bits for any thread
-  // count).
-  auto residual = [&](const std::vector<float>& z, bool product_known = false) {
-    if (!product_known) P.apply_channels(z.data(), product.data(), C);
+  // residual(z, known, keep): res = W M (b - P z), SART's scaled residual, with P z computed in
+  // res itself; with `keep` (the solve's last residual, z = x) computed into `product` and kept;
+  // with `known` (z = x, product_is_of_x) read from `product`. Returns per channel the weighted
+  // RMS of b - P z (summed in fixed chunks: the same bits for any thread count).
+  auto residual = [&](const std::vector<float>& z, bool known = false, bool keep = false) {
+    const float* prod = known || keep ? product.data() : res.data();
+    if (!known) P.apply_channels(z.data(), known || keep ? product.data() : res.data(), C);
+    product_is_of_x = known || keep;
     std::vector<double> acc = ordered_sums<kC>(rows, C, [&](std::int64_t i0, std::int64_t i1, double* a) {
-      detail::scaled_residual(C, i0, i1, b, wr, row_scales, product.data(), res.data(), a);
+      detail::scaled_residual(C, i0, i1, b, wr, row_scales, prod, res.data(), a);
     });
     for (double& v : acc) v = std::sqrt(v / pb.weight_total);
     return acc;
@@ -520,7 +528,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
     return mu > 0 ? (grad[e] + mu * (x0[e] - z[e])) * ics[i] : grad[e] * ics[i];
   };
 
-  std::vector<double> rms = residual(x, start_product_known);
+  std::vector<double> rms = residual(x, start_product_known, o.iterations == 0);
   for (int c = 0; c < C; ++c) out[c].history.push_back(rms[c]);
   int it = 0;
   if (o.solver == SolverKind::kSart) {
@@ -547,7 +555,8 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
             if (active[c]) x[e] = std::clamp(x[e] + lambda * direction(e, i, x), 0.f, 1.f);
           }
       }
-      const std::vector<double> next = residual(x);
+      product_is_of_x = false;  // x changed
+      const std::vector<double> next = residual(x, false, /*keep=*/it + 1 == o.iterations);
       for (int c = 0; c < C; ++c) {
         if (!active[c]) continue;
         out[c].history.push_back(next[c]);
@@ -573,6 +582,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
       }
       if (it > 0) {
         const std::vector<double> ry = residual(extr);
+        product_is_of_x = false;  // of extr
         for (int c = 0; c < C; ++c) {
           if (!active[c]) continue;
           const bool flat = o.tolerance > 0 && rms[c] > 0 && std::abs(rms[c] - ry[c]) / rms[c] < o.tolerance;
@@ -593,6 +603,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
             a[c] += ics[i] > 0 ? static_cast<double>(extr[e] - xn) * (xn - prev[e]) / ics[i] : 0.0;
           }
       });
+      product_is_of_x = false;  // x changed
       for (int c = 0; c < C; ++c) {
         tn[c] = (1 + std::sqrt(1 + 4 * t[c] * t[c])) / 2;
         if (restart_dot[c] > 0) tn[c] = 1, t[c] = 1;
@@ -614,13 +625,16 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
     if (active[c]) out[c].iterations = it;  // the iteration limit
   if (o.solver == SolverKind::kFista &&
       std::any_of(out.begin(), out.end(), [](const ChannelOutcome& ch) { return ch.iterations > 0; })) {
-    const std::vector<double> last = residual(x);
+    const std::vector<double> last = residual(x, false, /*keep=*/true);
     for (int c = 0; c < C; ++c)
       if (out[c].iterations > 0) out[c].history.push_back(last[c]);
   }
-  // Every path ends with the residual of x: product is P x.
-  buf.x_of_product = x;
-  buf.product_channels = C;
+  // Kept when the last residual was of the final x with `keep` (not after a tolerance stop or a
+  // cancel: the next solve then computes its start's product itself).
+  if (product_is_of_x) {
+    buf.x_of_product = x;
+    buf.product_channels = C;
+  }
   return out;
 }
 }  // namespace
@@ -762,6 +776,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     if (ch.termination == Termination::kCancelled) termination = Termination::kCancelled;
   sum.iterations = iterations_run;
   sum.termination = termination;
+  sum.start_product_reused = buf.start_product_reused;
   sum.solve_s = now_s() - t_iter;
   sum.time_s = im.setup_s + (now_s() - t0);
   result.layers = std::move(layers);

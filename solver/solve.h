@@ -99,6 +99,9 @@ struct SolveSummary {
   // Share of the target tiles rendered: below 1 when a stream's fast targets re-rendered only the
   // tiles a change of the scene reaches (Solver's second and later solves).
   double targets_tile_fraction = 1;
+  // A stream's solve warm-started from the layers the previous solve ended on begins with that
+  // solve's last product P x instead of computing it (one apply fewer; the same bits).
+  bool start_product_reused = false;
   double solve_s = 0;   // iterations
   double time_s = 0;    // all of it
   MemoryEstimate memory;

@@ -314,6 +314,8 @@ TEST(SolveTest, AWarmStartReusesTheLastProductOnlyForTheLayersItBelongsTo) {
       if (same_start) {
         EXPECT_EQ(streamed->summary.residual_history.front(), first->summary.residual_history.back());
       }
+      EXPECT_EQ(streamed->summary.start_product_reused, same_start);
+      EXPECT_FALSE(fresh->summary.start_product_reused);
     }
   }
 }
