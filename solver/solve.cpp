@@ -514,8 +514,8 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   // with `known` (z = x, product_is_of_x) read from `product`. Returns per channel the weighted
   // RMS of b - P z (summed in fixed chunks: the same bits for any thread count).
   auto residual = [&](const std::vector<float>& z, bool known = false, bool keep = false) {
-    const float* prod = known || keep ? product.data() : res.data();
-    if (!known) P.apply_channels(z.data(), known || keep ? product.data() : res.data(), C);
+    float* prod = known || keep ? product.data() : res.data();
+    if (!known) P.apply_channels(z.data(), prod, C);
     product_is_of_x = known || keep;
     std::vector<double> acc = ordered_sums<kC>(rows, C, [&](std::int64_t i0, std::int64_t i1, double* a) {
       detail::scaled_residual(C, i0, i1, b, wr, row_scales, prod, res.data(), a);
@@ -555,7 +555,6 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
             if (active[c]) x[e] = std::clamp(x[e] + lambda * direction(e, i, x), 0.f, 1.f);
           }
       }
-      product_is_of_x = false;  // x changed
       const std::vector<double> next = residual(x, false, /*keep=*/it + 1 == o.iterations);
       for (int c = 0; c < C; ++c) {
         if (!active[c]) continue;
@@ -581,8 +580,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
         break;
       }
       if (it > 0) {
-        const std::vector<double> ry = residual(extr);
-        product_is_of_x = false;  // of extr
+        const std::vector<double> ry = residual(extr);  // leaves product_is_of_x false
         for (int c = 0; c < C; ++c) {
           if (!active[c]) continue;
           const bool flat = o.tolerance > 0 && rms[c] > 0 && std::abs(rms[c] - ry[c]) / rms[c] < o.tolerance;
