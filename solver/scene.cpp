@@ -48,7 +48,8 @@ LinearImage split_alpha(const cv::Mat& f) {
   return out;
 }
 
-// Peeks at a PNG header so that a huge declared size is refused before decoding.
+// Peeks at a PNG's header and walks its chunks, so that a huge declared size, or a chunk that
+// claims more bytes than the file holds, is refused before libpng allocates for it.
 Status check_png_header(const std::string& bytes, const std::string& path) {
   static const unsigned char kSig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
   if (bytes.size() < 33 || !std::equal(kSig, kSig + 8, reinterpret_cast<const unsigned char*>(bytes.data())))
@@ -62,7 +63,28 @@ Status check_png_header(const std::string& bytes, const std::string& path) {
   if (w > kMaxImageSide || h > kMaxImageSide || static_cast<double>(w) * h > kMaxImagePixels)
     return ResourceExhausted(path + ": PNG declares " + std::to_string(w) + "x" + std::to_string(h) +
                              " pixels, over the limit of " + std::to_string(kMaxImageSide) + " per side / 64 Mpx");
-  return Status::Ok();
+  // Every chunk must lie inside the file. libpng allocates a chunk's declared length before it
+  // reads the data: a 270-byte file whose text chunk after the image claimed 1.8 GB made it allocate
+  // 1.8 GB (found by fuzz_scene). Nothing after IEND is read.
+  for (size_t offset = 8;;) {
+    if (bytes.size() - offset < 12)
+      return ParseError(path + ": PNG ends at byte " + std::to_string(bytes.size()) + " without an IEND chunk (truncated)");
+    const std::uint32_t length = be32(offset);
+    const std::string type = bytes.substr(offset + 4, 4);
+    const bool type_is_letters = std::all_of(type.begin(), type.end(), [](char c) {
+      return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z');
+    });
+    if (!type_is_letters)
+      return ParseError(path + ": PNG chunk at byte " + std::to_string(offset) + " has no valid type (corrupt)");
+    if (offset == 8 && (type != "IHDR" || length != 13))
+      return ParseError(path + ": PNG's first chunk must be a 13-byte IHDR");
+    if (length > bytes.size() - offset - 12)
+      return ParseError(path + ": PNG chunk '" + type + "' at byte " + std::to_string(offset) + " declares " +
+                        std::to_string(length) + " bytes, past the end of the file at byte " +
+                        std::to_string(bytes.size()) + " (truncated or corrupt)");
+    if (type == "IEND") return Status::Ok();
+    offset += 12 + static_cast<size_t>(length);
+  }
 }
 
 bool is_grey(const cv::Mat& color) {

@@ -118,7 +118,39 @@ TEST_F(BadInputs, TruncatedPngsAreParseErrorsAtEveryCut) {
   ASSERT_FALSE(scene.ok());
   EXPECT_EQ(scene.status().code(), ErrorCode::kParse);
   EXPECT_TRUE(contains(scene.status().message(), "s.json: planes[0].image")) << scene.status().message();
-  EXPECT_TRUE(contains(scene.status().message(), "cannot decode PNG (truncated or corrupt)")) << scene.status().message();
+  EXPECT_TRUE(contains(scene.status().message(), "half.png: PNG chunk 'IDAT' at byte")) << scene.status().message();
+  EXPECT_TRUE(contains(scene.status().message(), "past the end of the file")) << scene.status().message();
+}
+
+// Found by fuzz_scene (CI, 19 Dec 2026): a 270-byte PNG whose text chunk after the image declared
+// 1 828 716 581 bytes made libpng allocate 1.8 GB before it found the file too short. The chunk walk
+// refuses it before libpng sees it; the same file with the chunk's true length decodes.
+TEST_F(BadInputs, APngChunkClaimingMoreBytesThanTheFileHoldsIsRefusedBeforeDecoding) {
+  const std::string png = encode_png(gradient_image(8, 4));
+  const std::string iend = png_chunk("IEND", "");
+  ASSERT_EQ(png.substr(png.size() - iend.size()), iend);
+  const std::string image = png.substr(0, png.size() - iend.size());
+  const std::string text = png_chunk("tEXt", std::string("date:modify\0", 12) + "2026-12-13");
+  ASSERT_TRUE(solver::decode_png_linear(image + text + iend, "honest.png").ok());
+
+  std::string lying = text;
+  lying.replace(0, 4, be32(1828716581u));
+  Result<solver::LinearImage> decoded = solver::decode_png_linear(image + lying + iend, "lying.png");
+  ASSERT_FALSE(decoded.ok());
+  EXPECT_EQ(decoded.status().code(), ErrorCode::kParse) << decoded.status().to_string();
+  EXPECT_TRUE(contains(decoded.status().message(), "lying.png: PNG chunk 'tEXt' at byte " + std::to_string(image.size()) +
+                                                       " declares 1828716581 bytes, past the end of the file"))
+      << decoded.status().message();
+
+  // A chunk type that is not four letters, an IHDR that is not first, and a file that stops
+  // between chunks are refused by the same walk.
+  std::string bad_type = image + text + iend;
+  bad_type[image.size() + 4] = '\x01';
+  EXPECT_TRUE(contains(solver::decode_png_linear(bad_type, "t.png").status().message(), "has no valid type")) << solver::decode_png_linear(bad_type, "t.png").status().message();
+  std::string no_ihdr = png;
+  no_ihdr.replace(12, 4, "IHDX");
+  EXPECT_TRUE(contains(solver::decode_png_linear(no_ihdr, "h.png").status().message(), "first chunk must be a 13-byte IHDR"));
+  EXPECT_TRUE(contains(solver::decode_png_linear(image, "e.png").status().message(), "without an IEND chunk (truncated)"));
 }
 
 // --- depth maps with impossible values --------------------------------------------------------
