@@ -14,6 +14,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "solver/adaptive.h"
+#include "solver/baseline/bench_scenes.h"
 #include "solver/forward_model.h"
 #include "solver/problem.h"
 #include "solver/scene.h"
@@ -233,6 +235,42 @@ BENCHMARK(BM_ChannelsProduct)
     ->ArgsProduct({{1}, {0, 1}, {1, 3}, {0, 1}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
+
+// AdaptiveStream at the realtime size (the paper's system 2, retina 700x350, 35 views, step
+// weights, fast model and fast targets, 5 SART iterations): one streamed frame of the realtime
+// case's moving object, 12 frames round and round, warm-started from the last. frame_targets_ms:
+// the targets' time the frame's solve reports (the render the stream looked at included).
+void BM_AdaptiveStreamFrame(benchmark::State& state) {
+  ProblemSpec s;
+  s.stack = optics::LayerStack::paper_system2();
+  s.retina = {700, 350, 38, 19};
+  s.focal_depths_d = {0.4, 0.55, 0.7, 0.85, 1.0};
+  s.weights = WeightKind::kStep;
+  SolveOptions o;
+  o.model = ModelKind::kFast;
+  o.targets = TargetKind::kFast;
+  o.iterations = 5;
+  auto stream = AdaptiveStream::create(s, o);
+  auto frames = baseline::moving_object_sequence(baseline::SceneGeometry{}, 1.0, 0.4, 0.10, 0.5, 12);
+  if (!stream.ok() || !frames.ok()) {
+    state.SkipWithError((stream.ok() ? frames.status() : stream.status()).to_string().c_str());
+    return;
+  }
+  for (int k = 0; k < 2; ++k) (void)(*stream)->next((*frames)[static_cast<size_t>(k)]);  // the first, full renders
+  size_t i = 2;
+  double targets_s = 0;
+  int solved = 0;
+  for (auto _ : state) {
+    auto f = (*stream)->next((*frames)[i++ % frames->size()]);
+    if (!f.ok()) {
+      state.SkipWithError(f.status().to_string().c_str());
+      return;
+    }
+    if (!f->reused) targets_s += f->summary.targets_s, ++solved;
+  }
+  state.counters["frame_targets_ms"] = solved ? 1e3 * targets_s / solved : 0.0;
+}
+BENCHMARK(BM_AdaptiveStreamFrame)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace fro::solver

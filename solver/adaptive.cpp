@@ -358,11 +358,7 @@ double scene_changed_fraction(const Scene& a, const Scene& b) {
 Result<std::unique_ptr<AdaptiveStream>> AdaptiveStream::create(const ProblemSpec& spec, const SolveOptions& options) {
   FRO_ASSIGN_OR_RETURN(auto solver, Solver::create(spec, options));
   std::unique_ptr<AdaptiveStream> s(new AdaptiveStream());
-  if (options.targets == TargetKind::kFast && solver->model()) {
-    const ForwardModel& P = *solver->model();
-    FRO_ASSIGN_OR_RETURN(s->targets_, detail::FastTargetRenderer::create(
-                                          detail::FastTargetGeometry{detail::rig_fov(spec.stack), P.setup().views, spec.retina, P.kept_rows(0)}));
-  }
+  s->track_targets_ = options.targets == TargetKind::kFast && options.method != Method::kBlend && solver->model();
   s->solver_ = std::move(solver);
   return s;
 }
@@ -377,8 +373,9 @@ Result<AdaptiveStream::Frame> AdaptiveStream::next(const Scene& scene) {
       return f;
     }
   }
-  if (targets_) {
-    FRO_ASSIGN_OR_RETURN(f.targets, targets_->render(scene, scene.channels()));
+  if (track_targets_) {
+    // Rendered by the solver's own renderer, which the solve below then uses as they are.
+    FRO_ASSIGN_OR_RETURN(f.targets, solver_->render_targets(scene));
     f.targets_tracked = true;
     if (!f.targets.full && f.targets.rows_rendered == 0 && !previous_layers_.empty()) {
       // The change lies where no view's kept rows look: the problem is the previous one.
@@ -388,9 +385,9 @@ Result<AdaptiveStream::Frame> AdaptiveStream::next(const Scene& scene) {
       return f;
     }
   }
-  Result<SolveResult> solved = solver_->solve(scene, previous_layers_.empty() ? nullptr : &previous_layers_);
+  Result<SolveResult> solved = solver_->solve(scene, previous_layers_.empty() ? nullptr : &previous_layers_, track_targets_);
   if (!solved.ok()) {
-    if (targets_) targets_->reset();  // its base frame would no longer be the one previous_layers_ solve
+    if (track_targets_) solver_->reset_targets();  // its base frame would no longer be the one previous_layers_ solve
     return solved.status();
   }
   SolveResult r = std::move(solved).value();

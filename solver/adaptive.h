@@ -152,7 +152,7 @@ class AdaptiveStream {
  private:
   AdaptiveStream() = default;
   std::unique_ptr<Solver> solver_;
-  std::unique_ptr<detail::FastTargetRenderer> targets_;  // fast targets only
+  bool track_targets_ = false;  // fast targets: the solver's renderer says what changed
   std::optional<Scene> previous_scene_;
   std::vector<cv::Mat> previous_layers_;
 };

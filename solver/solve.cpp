@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <numeric>
+#include <utility>
 
 #include <opencv2/imgproc.hpp>
 
@@ -321,7 +322,19 @@ struct Solver::Impl {
   // Fast targets of a stream: from the second solve on, only the retinal tiles a change of the
   // scene reaches are rendered again (a one-shot solve keeps no frame).
   std::unique_ptr<detail::FastTargetRenderer> fast_targets;
+  // What render_targets() left for the next solve: the channels it rendered (0: nothing) and
+  // its report and time.
+  int rendered_channels = 0;
+  detail::FastTargetReport rendered_report;
+  double rendered_s = 0;
   int solves = 0;
+  // The stream's renderer, made on first use.
+  Status make_fast_targets() {
+    if (fast_targets) return Status::Ok();
+    FRO_ASSIGN_OR_RETURN(fast_targets, detail::FastTargetRenderer::create(detail::FastTargetGeometry{
+                                           detail::rig_fov(spec.stack), model->setup().views, spec.retina, model->kept_rows(0)}));
+    return Status::Ok();
+  }
   MemoryEstimate memory;
   double setup_s = 0;
 };
@@ -637,9 +650,32 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
 }
 }  // namespace
 
-Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>* warm_start) {
+Result<detail::FastTargetReport> Solver::render_targets(const Scene& scene) {
+  Impl& im = *impl_;
+  im.rendered_channels = 0;
+  if (im.options.method == Method::kBlend || !im.model || im.options.targets != TargetKind::kFast)
+    return FailedPrecondition("render_targets: only a model-based solve with fast targets has a target renderer");
+  FRO_RETURN_IF_ERROR(validate(scene));
+  const double t0 = now_s();
+  FRO_RETURN_IF_ERROR(im.make_fast_targets());
+  FRO_ASSIGN_OR_RETURN(im.rendered_report, im.fast_targets->render(scene, scene.channels()));
+  im.rendered_channels = scene.channels();
+  im.rendered_s = now_s() - t0;
+  return im.rendered_report;
+}
+
+void Solver::reset_targets() {
+  impl_->rendered_channels = 0;
+  if (impl_->fast_targets) impl_->fast_targets->reset();
+}
+
+Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>* warm_start, bool targets_rendered) {
   const double t0 = now_s();
   Impl& im = *impl_;
+  const int rendered_channels = std::exchange(im.rendered_channels, 0);  // good for this solve only
+  if (targets_rendered && rendered_channels != scene.channels())
+    return FailedPrecondition(rendered_channels == 0 ? "solve: targets_rendered, but render_targets() did not render this solve's targets"
+                                                     : "solve: targets_rendered, but render_targets() rendered another channel count");
   FRO_RETURN_IF_ERROR(validate(scene));
   const SolveOptions& o = im.options;
   const ProblemSpec& spec = im.spec;
@@ -705,11 +741,13 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   std::vector<float> own_targets;
   const std::vector<float>* planar_targets = &own_targets;
   const double t_targets = now_s();
-  if (o.targets == TargetKind::kFast && im.solves > 0) {
-    if (!im.fast_targets) {
-      FRO_ASSIGN_OR_RETURN(im.fast_targets, detail::FastTargetRenderer::create(detail::FastTargetGeometry{
-                                                detail::rig_fov(spec.stack), P.setup().views, spec.retina, P.kept_rows(0)}));
-    }
+  double targets_before_s = 0;  // rendered by render_targets()
+  if (targets_rendered) {
+    sum.targets_tile_fraction = im.rendered_report.full ? 1.0 : im.rendered_report.tile_fraction();
+    planar_targets = &im.fast_targets->targets();
+    targets_before_s = im.rendered_s;
+  } else if (o.targets == TargetKind::kFast && im.solves > 0) {
+    FRO_RETURN_IF_ERROR(im.make_fast_targets());
     FRO_ASSIGN_OR_RETURN(const detail::FastTargetReport report, im.fast_targets->render(scene, channels));
     sum.targets_tile_fraction = report.full ? 1.0 : report.tile_fraction();
     planar_targets = &im.fast_targets->targets();
@@ -730,8 +768,8 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   }
   ++im.solves;
   const std::vector<float>& targets = *planar_targets;
-  sum.targets_s = now_s() - t_targets;
-  sum.setup_s = im.setup_s + (now_s() - t0);
+  sum.targets_s = targets_before_s + (now_s() - t_targets);
+  sum.setup_s = im.setup_s + targets_before_s + (now_s() - t0);
   const double t_iter = now_s();
 
   // All channels at once: x and the targets interleaved (x[i * C + c], b[r * C + c]); the targets
@@ -776,7 +814,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   sum.termination = termination;
   sum.start_product_reused = buf.start_product_reused;
   sum.solve_s = now_s() - t_iter;
-  sum.time_s = im.setup_s + (now_s() - t0);
+  sum.time_s = im.setup_s + targets_before_s + (now_s() - t0);
   result.layers = std::move(layers);
   return result;
 }

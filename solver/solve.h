@@ -13,6 +13,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/status.h"
+#include "solver/fast_target_renderer.h"
 #include "solver/forward_model.h"
 #include "solver/problem.h"
 #include "solver/scene.h"
@@ -123,8 +124,17 @@ class Solver {
  public:
   static Result<std::unique_ptr<Solver>> create(const ProblemSpec& spec, const SolveOptions& options);
   ~Solver();
-  // `warm_start`: overrides options.start with these layers when non-null.
-  Result<SolveResult> solve(const Scene& scene, const std::vector<cv::Mat>* warm_start = nullptr);
+  // `warm_start`: overrides options.start with these layers when non-null. `targets_rendered`:
+  // the scene's targets are those render_targets(scene) rendered just before (the call right
+  // before this one); FailedPrecondition where it was not (or of another channel count).
+  Result<SolveResult> solve(const Scene& scene, const std::vector<cv::Mat>* warm_start = nullptr, bool targets_rendered = false);
+  // Fast targets of a model-based solve only: renders the scene's targets with the solver's own
+  // incremental renderer (the one its later solves use) and says what it rendered. Why: a stream
+  // that looks at its targets before it decides to solve (AdaptiveStream) then renders each frame
+  // once, not once to look and once to solve. FailedPrecondition for other targets or blend.
+  Result<detail::FastTargetReport> render_targets(const Scene& scene);
+  // Forgets the renderer's frame: the next render is in full (a stream whose solve failed).
+  void reset_targets();
   const ForwardModel* model() const;  // null for blend
   const ProblemSpec& spec() const;
   const SolveOptions& options() const;

@@ -290,6 +290,60 @@ TEST(Adaptive, StreamWithFastTargetsSkipsAChangeNoFoveaSees) {
   EXPECT_EQ(f2->summary.start, "warm");
 }
 
+bool same_bits(const std::vector<cv::Mat>& a, const std::vector<cv::Mat>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i)
+    if (a[i].size() != b[i].size() || a[i].type() != b[i].type() || cv::norm(a[i], b[i], cv::NORM_INF) != 0) return false;
+  return true;
+}
+
+// The stream renders each frame's targets once: the solver's renderer looks (render_targets) and
+// its solve uses what it rendered. The layers are those of a solver that renders inside solve().
+TEST(Adaptive, ASolveOfTargetsRenderedBeforehandGivesTheSameLayers) {
+  ProblemSpec spec = stream_spec();
+  spec.weights = WeightKind::kStep;
+  SolveOptions o;
+  o.model = ModelKind::kFast;
+  o.targets = TargetKind::kFast;
+  o.iterations = 3;
+  auto looked = Solver::create(spec, o), plain = Solver::create(spec, o);
+  ASSERT_TRUE(looked.ok() && plain.ok());
+  SceneGeometry g{70, 36, {38.0, 19.0}, true, 5};
+  auto seq = baseline::small_change_sequence(g, 0.7, 0.1, 3);
+  ASSERT_TRUE(seq.ok());
+  std::vector<cv::Mat> a, b;
+  for (const Scene& s : *seq) {
+    auto report = (*looked)->render_targets(s);
+    ASSERT_TRUE(report.ok()) << report.status().to_string();
+    auto ra = (*looked)->solve(s, a.empty() ? nullptr : &a, /*targets_rendered=*/true);
+    auto rb = (*plain)->solve(s, b.empty() ? nullptr : &b);
+    ASSERT_TRUE(ra.ok() && rb.ok()) << ra.status().to_string() << rb.status().to_string();
+    EXPECT_EQ(ra->summary.targets_tile_fraction, report->full ? 1.0 : report->tile_fraction());
+    a = ra->layers, b = rb->layers;
+    EXPECT_TRUE(same_bits(a, b)) << "frame " << (&s - seq->data());
+  }
+  // What render_targets left is good for one solve: the next one must render again, and says so.
+  auto again = (*looked)->solve(seq->back(), &a, true);
+  ASSERT_FALSE(again.ok());
+  EXPECT_EQ(again.status().code(), ErrorCode::kFailedPrecondition);
+  EXPECT_NE(again.status().message().find("render_targets() did not render this solve's targets"), std::string::npos);
+  // Another channel count than the one rendered is refused too.
+  ASSERT_TRUE((*looked)->render_targets(seq->back()).ok());
+  Scene colour = seq->back();
+  cv::Mat c3;
+  cv::merge(std::vector<cv::Mat>{colour.planes[0].color, colour.planes[0].color * 0.5, colour.planes[0].color}, c3);
+  colour.planes[0].color = c3;
+  auto other = (*looked)->solve(colour, nullptr, true);
+  ASSERT_FALSE(other.ok());
+  EXPECT_NE(other.status().message().find("another channel count"), std::string::npos);
+
+  // Exact targets have no such renderer.
+  o.targets = TargetKind::kExact;
+  auto exact = Solver::create(spec, o);
+  ASSERT_TRUE(exact.ok());
+  EXPECT_EQ((*exact)->render_targets(seq->front()).status().code(), ErrorCode::kFailedPrecondition);
+}
+
 TEST(Adaptive, RejectsBadOptions) {
   AdaptiveOptions o;
   o.samples_per_blur_px = 0;
