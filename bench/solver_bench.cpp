@@ -272,5 +272,30 @@ void BM_AdaptiveStreamFrame(benchmark::State& state) {
 }
 BENCHMARK(BM_AdaptiveStreamFrame)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// A stream's per-frame blend at the realtime size (paper system 2, the realtime case's moving
+// object, 12 frames round and round): arg 0 linear_blend of each frame in full, 1 update_linear_blend
+// from the previous frame's blend (what `--realtime-start patched` runs).
+void BM_StreamBlend(benchmark::State& state) {
+  const optics::LayerStack stack = optics::LayerStack::paper_system2();
+  auto frames = baseline::moving_object_sequence(baseline::SceneGeometry{}, 1.0, 0.4, 0.10, 0.5, 12);
+  if (!frames.ok()) {
+    state.SkipWithError(frames.status().to_string().c_str());
+    return;
+  }
+  auto blend = linear_blend(frames->front(), stack);
+  size_t i = 1;
+  for (auto _ : state) {
+    const Scene& before = (*frames)[(i - 1) % frames->size()];
+    const Scene& now = (*frames)[i % frames->size()];
+    blend = state.range(0) ? update_linear_blend(before, *blend, now, stack) : linear_blend(now, stack);
+    if (!blend.ok()) {
+      state.SkipWithError(blend.status().to_string().c_str());
+      return;
+    }
+    ++i;
+  }
+}
+BENCHMARK(BM_StreamBlend)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 }  // namespace
 }  // namespace fro::solver

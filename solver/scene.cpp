@@ -89,6 +89,16 @@ Status check_png_header(const std::string& bytes, const std::string& path) {
 
 bool is_grey(const cv::Mat& color) {
   if (color.channels() == 1) return true;
+  if (color.type() == CV_32FC3) {
+    // Pixel by pixel, stopping at the first whose channels differ: a colour picture's first few
+    // (Scene::channels() runs every solve; splitting the planes cost a few ms a realtime frame).
+    for (int r = 0; r < color.rows; ++r) {
+      const float* p = color.ptr<float>(r);
+      for (int c = 0; c < color.cols; ++c, p += 3)
+        if (!(p[0] == p[1] && p[0] == p[2])) return false;
+    }
+    return true;
+  }
   std::vector<cv::Mat> ch;
   cv::split(color, ch);
   return cv::norm(ch[0], ch[1], cv::NORM_INF) == 0 && cv::norm(ch[0], ch[2], cv::NORM_INF) == 0;

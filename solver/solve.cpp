@@ -136,53 +136,212 @@ std::vector<double> blend_weights(const optics::LayerStack& stack, double d) {
 
 }  // namespace
 
-Result<std::vector<cv::Mat>> linear_blend(const Scene& scene, const optics::LayerStack& stack) {
-  FRO_RETURN_IF_ERROR(validate(scene));
-  FRO_RETURN_IF_ERROR(optics::validate(stack));
-  const int channels = scene.channels();
-  std::vector<cv::Mat> layers;
+namespace {
+
+// Channel ch of a C-channel interleaved image at a bilinear tap: sample_bilinear's arithmetic.
+inline float sample_interleaved(const float* img, int C, int ch, const detail::BilinearTap& t) {
+  const float* p = img + static_cast<std::ptrdiff_t>(t.index) * C + ch;
+  const std::ptrdiff_t sx = static_cast<std::ptrdiff_t>(t.step_x) * C, sy = static_cast<std::ptrdiff_t>(t.step_y) * C;
+  const float top = p[0] + t.fx * (p[sx] - p[0]);
+  const float bot = p[sy] + t.fx * (p[sy + sx] - p[sy]);
+  return top + t.fy * (bot - top);
+}
+
+// Linear blending of layer j at the given pixels of its sampling, written into `out` (the layer's
+// image, CV_32FC<channels>). Each pixel's value depends on that pixel's ray alone. The planes are
+// sampled where they are (no per-call copy of a plane: a stream's update blends a few thousand
+// pixels of 700 x 350 planes).
+void blend_layer_pixels(const Scene& scene, int channels, const optics::LayerStack& stack, size_t j, const std::vector<std::int32_t>& pixels,
+                        cv::Mat& out) {
   const auto fov = detail::rig_fov(stack);
-  // Order planes front to back, as the target renderer does.
+  const auto& ls = stack.layers[j].sampling;
+  // Front to back, as the target renderer orders them.
   std::vector<size_t> order(scene.planes.size());
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return scene.planes[a].depth_d > scene.planes[b].depth_d; });
+  View origin;  // pinhole at the resting pupil centre, looking along +z
+  const size_t n = pixels.size();
+  std::vector<float> acc(n * channels, 0.f), transmit(n, 1.f);
+  for (size_t pi : order) {
+    const ScenePlane& p = scene.planes[pi];
+    // The colour as the blend reads it: a colour plane's mean in a grey scene (the renderer's mean).
+    cv::Mat colour = p.color;
+    if (channels == 1 && colour.channels() == 3) {
+      std::vector<cv::Mat> ch;
+      cv::split(colour, ch);
+      colour = (ch[0] + ch[1] + ch[2]) / 3.0;
+    }
+    if (!colour.isContinuous()) colour = colour.clone();
+    cv::Mat alpha = p.alpha.empty() || p.alpha.isContinuous() ? p.alpha : p.alpha.clone();
+    const int C = colour.channels();
+    const float* col = colour.ptr<float>();
+    const float* alp = alpha.empty() ? nullptr : alpha.ptr<float>();
+    const auto pfov = p.fov_deg.value_or(fov);
+    const optics::ImageSampling plane{p.color.cols, p.color.rows, pfov.first, pfov.second};
+    const detail::PlaneMap pm = detail::make_plane_map(origin, origin.samples.front(), ls, p.depth_d, plane);
+    const float wj = static_cast<float>(blend_weights(stack, p.depth_d)[j]);
+#pragma omp parallel for schedule(static) if (n > 8192)
+    for (std::int64_t i = 0; i < static_cast<std::int64_t>(n); ++i) {
+      double c, r;
+      if (!pm.map(pixels[i] % ls.width, pixels[i] / ls.width, &c, &r)) continue;
+      const detail::BilinearTap t = detail::bilinear_tap(c, r, plane.width, plane.height);
+      if (t.index < 0) continue;  // outside the plane: no colour, no alpha
+      // Its alpha, and its colour inside the extent (at most 1, as the renderer clamps them).
+      const float a = std::min(1.f, alp ? detail::sample_bilinear(alp, t) : 1.f);
+      for (int ch = 0; ch < channels; ++ch) {
+        const float v = std::min(1.f, sample_interleaved(col, C, C == 1 ? 0 : ch, t));
+        acc[ch * n + i] += wj * transmit[i] * a * v;
+      }
+      transmit[i] *= 1.f - a;
+    }
+  }
+  float* o = out.ptr<float>();
+  for (size_t i = 0; i < n; ++i)
+    for (int c = 0; c < channels; ++c) o[static_cast<size_t>(pixels[i]) * channels + c] = std::clamp(acc[c * n + i], 0.f, 1.f);
+}
+
+// The bounding box [c0, c1] x [r0, r1] of the pixels where two same-sized images differ; false
+// when they do not.
+bool changed_box(const cv::Mat& a, const cv::Mat& b, int* c0, int* c1, int* r0, int* r1) {
+  cv::Mat diff;
+  cv::absdiff(a, b, diff);
+  cv::Mat any = diff.reshape(1, diff.rows) != 0;  // rows x (cols * channels)
+  std::vector<cv::Point> at;
+  cv::findNonZero(any, at);
+  if (at.empty()) return false;
+  const int C = a.channels();
+  *c0 = a.cols, *c1 = -1, *r0 = a.rows, *r1 = -1;
+  for (const cv::Point& p : at) {
+    *c0 = std::min(*c0, p.x / C), *c1 = std::max(*c1, p.x / C);
+    *r0 = std::min(*r0, p.y), *r1 = std::max(*r1, p.y);
+  }
+  return true;
+}
+
+}  // namespace
+
+Result<std::vector<cv::Mat>> linear_blend(const Scene& scene, const optics::LayerStack& stack) {
+  FRO_RETURN_IF_ERROR(validate(scene));
+  FRO_RETURN_IF_ERROR(optics::validate(stack));
+  const int channels = scene.channels();  // (not free: a grey test over every plane)
+  std::vector<cv::Mat> layers;
   for (size_t j = 0; j < stack.layers.size(); ++j) {
     const auto& ls = stack.layers[j].sampling;
     cv::Mat out(ls.height, ls.width, CV_MAKETYPE(CV_32F, channels), cv::Scalar::all(0));
-    View origin;  // pinhole at the resting pupil centre, looking along +z
-    const size_t n = static_cast<size_t>(ls.pixel_count());
-    std::vector<float> acc(n * channels, 0.f), transmit(n, 1.f);
-    for (size_t pi : order) {
-      const ScenePlane& p = scene.planes[pi];
-      // Colour times alpha of this plane alone, and its alpha, along each layer pixel's ray.
-      std::vector<float> col(n * channels), alpha(n);
-      const auto pixels = detail::all_pixels(ls);
-      {
-        Scene s;
-        ScenePlane q = p;
-        q.alpha = cv::Mat();
-        s.planes.push_back(q);
-        // Colour inside the extent (alpha applied below).
-        detail::render_scene_pixels(s, fov, origin, ls, pixels, channels, col.data());
-        ScenePlane a = p;
-        a.color = p.alpha.empty() ? cv::Mat(p.color.size(), CV_32FC1, cv::Scalar(1)) : p.alpha;
-        a.alpha = cv::Mat();
-        Scene sa;
-        sa.planes.push_back(a);
-        detail::render_scene_pixels(sa, fov, origin, ls, pixels, 1, alpha.data());
-      }
-      const double wj = blend_weights(stack, p.depth_d)[j];
-      for (size_t i = 0; i < n; ++i) {
-        const float a = alpha[i];
-        for (int c = 0; c < channels; ++c) acc[c * n + i] += static_cast<float>(wj) * transmit[i] * a * col[c * n + i];
-        transmit[i] *= 1.f - a;
-      }
-    }
-    for (size_t i = 0; i < n; ++i)
-      for (int c = 0; c < channels; ++c) out.ptr<float>()[i * channels + c] = std::clamp(acc[c * n + i], 0.f, 1.f);
+    blend_layer_pixels(scene, channels, stack, j, detail::all_pixels(ls), out);
     layers.push_back(out);
   }
   return layers;
+}
+
+Result<std::vector<cv::Mat>> update_linear_blend(const Scene& previous_scene, const std::vector<cv::Mat>& previous_blend, const Scene& scene,
+                                                 const optics::LayerStack& stack) {
+  FRO_RETURN_IF_ERROR(validate(scene));
+  FRO_RETURN_IF_ERROR(optics::validate(stack));
+  const int channels = scene.channels();
+  // (The previous blend's type says the previous scene's channel count.)
+  bool same_structure = previous_blend.size() == stack.layers.size() && previous_scene.planes.size() == scene.planes.size();
+  for (size_t j = 0; same_structure && j < previous_blend.size(); ++j) {
+    const auto& ls = stack.layers[j].sampling;
+    same_structure = previous_blend[j].rows == ls.height && previous_blend[j].cols == ls.width &&
+                     previous_blend[j].type() == CV_MAKETYPE(CV_32F, channels);
+  }
+  for (size_t k = 0; same_structure && k < scene.planes.size(); ++k) {
+    const ScenePlane &a = previous_scene.planes[k], &b = scene.planes[k];
+    same_structure = a.depth_d == b.depth_d && a.fov_deg == b.fov_deg && a.color.size() == b.color.size() && a.color.type() == b.color.type() &&
+                     a.alpha.empty() == b.alpha.empty();
+  }
+  if (!same_structure) return linear_blend(scene, stack);  // nothing to carry over
+  // Per layer, the box of layer pixels whose pinhole ray meets a changed scene pixel (or its
+  // bilinear neighbour) on some plane: each plane's changed box, grown by one pixel, mapped back
+  // through the inverse of the layer-to-plane homography (its corners bound the image of a box).
+  const auto fov = detail::rig_fov(stack);
+  View origin;  // the pinhole linear_blend looks through
+  std::vector<cv::Rect> boxes(stack.layers.size());
+  for (size_t k = 0; k < scene.planes.size(); ++k) {
+    const ScenePlane &a = previous_scene.planes[k], &b = scene.planes[k];
+    int c0, c1, r0, r1;
+    bool changed = changed_box(a.color, b.color, &c0, &c1, &r0, &r1);
+    if (!a.alpha.empty()) {
+      int ac0, ac1, ar0, ar1;
+      if (changed_box(a.alpha, b.alpha, &ac0, &ac1, &ar0, &ar1)) {
+        if (!changed) c0 = ac0, c1 = ac1, r0 = ar0, r1 = ar1;
+        else c0 = std::min(c0, ac0), c1 = std::max(c1, ac1), r0 = std::min(r0, ar0), r1 = std::max(r1, ar1);
+        changed = true;
+      }
+    }
+    if (!changed) continue;
+    const auto pfov = b.fov_deg.value_or(fov);
+    const optics::ImageSampling plane{b.color.cols, b.color.rows, pfov.first, pfov.second};
+    for (size_t j = 0; j < stack.layers.size(); ++j) {
+      const auto& ls = stack.layers[j].sampling;
+      const detail::PlaneMap pm = detail::make_plane_map(origin, optics::PupilSample{}, ls, b.depth_d, plane);
+      const cv::Matx33d H(pm.a[0], pm.a[1], pm.a[2], pm.b[0], pm.b[1], pm.b[2], pm.c[0], pm.c[1], pm.c[2]);
+      const cv::Matx33d inv = H.inv();
+      double lc0 = 1e300, lc1 = -1e300, lr0 = 1e300, lr1 = -1e300;
+      bool bounded = pm.in_front;
+      for (double pc : {c0 - 1.0, c1 + 1.0})
+        for (double pr : {r0 - 1.0, r1 + 1.0}) {
+          const cv::Vec3d h = inv * cv::Vec3d(pc, pr, 1.0);
+          if (!(h[2] > 0)) bounded = false;
+          lc0 = std::min(lc0, h[0] / h[2]), lc1 = std::max(lc1, h[0] / h[2]);
+          lr0 = std::min(lr0, h[1] / h[2]), lr1 = std::max(lr1, h[1] / h[2]);
+        }
+      cv::Rect box = cv::Rect(0, 0, ls.width, ls.height);  // unbounded: the whole layer
+      if (bounded && std::isfinite(lc0) && std::isfinite(lc1) && std::isfinite(lr0) && std::isfinite(lr1)) {
+        const int x0 = static_cast<int>(std::floor(std::max(lc0, -2.0))) - 1, x1 = static_cast<int>(std::ceil(std::min(lc1, ls.width + 1.0))) + 1;
+        const int y0 = static_cast<int>(std::floor(std::max(lr0, -2.0))) - 1, y1 = static_cast<int>(std::ceil(std::min(lr1, ls.height + 1.0))) + 1;
+        box = cv::Rect(x0, y0, x1 - x0 + 1, y1 - y0 + 1) & cv::Rect(0, 0, ls.width, ls.height);
+      }
+      boxes[j] = boxes[j].area() == 0 ? box : (boxes[j] | box);
+    }
+  }
+  std::vector<cv::Mat> layers;
+  for (size_t j = 0; j < stack.layers.size(); ++j) {
+    cv::Mat out = previous_blend[j].clone();
+    const cv::Rect& box = boxes[j];
+    if (box.area() > 0) {
+      std::vector<std::int32_t> pixels;
+      pixels.reserve(static_cast<size_t>(box.area()));
+      for (int r = box.y; r < box.y + box.height; ++r)
+        for (int c = box.x; c < box.x + box.width; ++c) pixels.push_back(r * out.cols + c);
+      blend_layer_pixels(scene, channels, stack, j, pixels, out);
+    }
+    layers.push_back(std::move(out));
+  }
+  return layers;
+}
+
+Result<std::vector<cv::Mat>> patched_warm_start(const std::vector<cv::Mat>& previous_layers, const std::vector<cv::Mat>& previous_blend,
+                                                const std::vector<cv::Mat>& blend, int margin_px, double* patched_fraction) {
+  if (margin_px < 0 || margin_px > 64) return InvalidArgument("patched_warm_start: margin_px must be in [0, 64], got " + std::to_string(margin_px));
+  if (previous_layers.empty() || previous_layers.size() != previous_blend.size() || previous_layers.size() != blend.size())
+    return InvalidArgument("patched_warm_start: needs as many previous layers, previous blends and blends, at least one");
+  std::vector<cv::Mat> start;
+  double patched = 0, total = 0;
+  for (size_t j = 0; j < blend.size(); ++j) {
+    const cv::Mat &prev = previous_layers[j], &b0 = previous_blend[j], &b1 = blend[j];
+    if (prev.empty() || prev.size() != b1.size() || b0.size() != b1.size() || prev.type() != b1.type() || b0.type() != b1.type() ||
+        b1.depth() != CV_32F)
+      return InvalidArgument("patched_warm_start: layer " + std::to_string(j) + ": the layers and blends differ in size or type");
+    cv::Mat diff;
+    cv::absdiff(b0, b1, diff);
+    if (diff.channels() > 1) {  // the largest change over the channels, per pixel
+      cv::Mat largest;
+      cv::reduce(diff.reshape(1, static_cast<int>(diff.total())), largest, 1, cv::REDUCE_MAX);
+      diff = largest.reshape(1, b1.rows);
+    }
+    cv::Mat differs = diff > 0;  // 255 where the blend changed
+    if (margin_px > 0)
+      cv::dilate(differs, differs, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * margin_px + 1, 2 * margin_px + 1)));
+    cv::Mat out = prev.clone();
+    b1.copyTo(out, differs);
+    patched += cv::countNonZero(differs);
+    total += static_cast<double>(differs.total());
+    start.push_back(std::move(out));
+  }
+  if (patched_fraction) *patched_fraction = total > 0 ? patched / total : 0;
+  return start;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -150,4 +150,24 @@ class Solver {
 // that bracket its depth in proportion to dioptric distance (nearest layer only outside the range).
 Result<std::vector<cv::Mat>> linear_blend(const Scene& scene, const optics::LayerStack& stack);
 
+// linear_blend(scene, stack), recomputed only at the layer pixels whose pinhole ray meets a scene
+// pixel that differs from previous_scene's (previous_blend: linear_blend(previous_scene, stack));
+// everywhere else previous_blend is copied. The same values as linear_blend(scene) bit for bit (a
+// pixel's blend depends on that pixel's ray alone). A scene of another structure (planes, sizes,
+// depths, fields of view, channels, alpha) is blended in full. Why: a stream's moving object
+// changes a few per cent of the layer pixels, and the full blend of a 700 x 350 frame costs tens
+// of milliseconds.
+Result<std::vector<cv::Mat>> update_linear_blend(const Scene& previous_scene, const std::vector<cv::Mat>& previous_blend, const Scene& scene,
+                                                 const optics::LayerStack& stack);
+
+// The start of a stream's next frame when the scene moves: the previous frame's solved layers where
+// the scene's linear blend did not change, this frame's blend where it did, the changed region
+// grown by `margin_px` layer pixels (the solved layers carry an edge's defocus compensation a few
+// pixels beyond it). Why: from the previous layers alone, a realtime frame's five SART iterations
+// leave a moving object ghosting where it was, frame after frame (docs/PERFORMANCE.md). Layers
+// and blends: one per layer, each of one size and type per layer; margin_px in [0, 64].
+// `patched_fraction` (optional): the share of layer pixels that took the blend.
+Result<std::vector<cv::Mat>> patched_warm_start(const std::vector<cv::Mat>& previous_layers, const std::vector<cv::Mat>& previous_blend,
+                                                const std::vector<cv::Mat>& blend, int margin_px, double* patched_fraction = nullptr);
+
 }  // namespace fro::solver

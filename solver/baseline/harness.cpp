@@ -293,11 +293,25 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
       rep.ours.model_bytes = solver->model()->memory_bytes();
     }
     FRO_ASSIGN_OR_RETURN(SolveResult prev, solver->solve(c.frames.front()));
+    std::vector<cv::Mat> blend_before;  // patch_changes: the previous frame's blend
+    if (c.warm_start && c.patch_changes) {
+      FRO_ASSIGN_OR_RETURN(blend_before, linear_blend(c.frames.front(), spec.stack));
+    }
     double frame_total = 0, iter_total = 0;
     for (size_t f = 1; f < c.frames.size(); ++f) {
       t0 = Clock::now();
       const double cpu0 = process_cpu_seconds();
-      FRO_ASSIGN_OR_RETURN(SolveResult r, solver->solve(c.frames[f], c.warm_start ? &prev.layers : nullptr));
+      const std::vector<cv::Mat>* start = c.warm_start ? &prev.layers : nullptr;
+      std::vector<cv::Mat> patched;
+      if (c.warm_start && c.patch_changes) {
+        FRO_ASSIGN_OR_RETURN(std::vector<cv::Mat> blend, update_linear_blend(c.frames[f - 1], blend_before, c.frames[f], spec.stack));
+        double fraction = 0;
+        FRO_ASSIGN_OR_RETURN(patched, patched_warm_start(prev.layers, blend_before, blend, c.patch_margin_px, &fraction));
+        rep.mean_patched_fraction += fraction / static_cast<double>(c.frames.size() - 1);
+        blend_before = std::move(blend);
+        start = &patched;
+      }
+      FRO_ASSIGN_OR_RETURN(SolveResult r, solver->solve(c.frames[f], start));
       frame_total += seconds_since(t0);
       cpu_frames += process_cpu_seconds() - cpu0;
       iter_total += r.summary.solve_s;
@@ -344,6 +358,10 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
     std::vector<float> targets = render_baseline_targets(c.frames.front(), spec, bspec, p, channels);
     FRO_ASSIGN_OR_RETURN(std::vector<cv::Mat> start, start_layers(c.frames.front(), spec, c.options));
     FRO_ASSIGN_OR_RETURN(std::vector<cv::Mat> prev, baseline_solve(p, bspec, targets, channels, start, c.options, &unused, nullptr));
+    std::vector<cv::Mat> blend_before;
+    if (c.warm_start && c.patch_changes) {
+      FRO_ASSIGN_OR_RETURN(blend_before, linear_blend(c.frames.front(), spec.stack));
+    }
     double frame_total = 0, iter_total = 0, cpu_frames = 0;
     for (int f = 1; f <= baseline_frames; ++f) {
       t0 = Clock::now();
@@ -352,6 +370,11 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
       double iter = 0;
       if (!c.warm_start) {
         FRO_ASSIGN_OR_RETURN(prev, start_layers(c.frames[static_cast<size_t>(f)], spec, c.options));
+      } else if (c.patch_changes) {
+        FRO_ASSIGN_OR_RETURN(std::vector<cv::Mat> blend,
+                             update_linear_blend(c.frames[static_cast<size_t>(f - 1)], blend_before, c.frames[static_cast<size_t>(f)], spec.stack));
+        FRO_ASSIGN_OR_RETURN(prev, patched_warm_start(prev, blend_before, blend, c.patch_margin_px));
+        blend_before = std::move(blend);
       }
       FRO_ASSIGN_OR_RETURN(prev, baseline_solve(p, bspec, targets, channels, prev, c.options, &iter, nullptr));
       frame_total += seconds_since(t0);

@@ -104,6 +104,11 @@ struct RealtimeCase {
   // true: each frame starts from the previous frame's layers (the case). false: from the
   // frame's own linear blending (options.start), for both sides: what the warm start is worth.
   bool warm_start = true;
+  // With warm_start: each frame starts from patched_warm_start (the previous layers, the frame's
+  // blend where the blend changed, grown by patch_margin_px), for both sides; its cost is in the
+  // frame's time.
+  bool patch_changes = false;
+  int patch_margin_px = 2;
 };
 // Fast targets only: the timed frames' targets rendered both ways side by side, on the solver's own
 // geometry (views, kept rows): in full (detail::render_scene_targets_fast, what Solver::solve runs
@@ -129,6 +134,7 @@ struct RealtimeReport {
   // The baseline solves fewer frames than ours; `ours.quality` is on ours' last frame, this one on
   // the baseline's last frame, so that the two sides' quality compares the same picture.
   Quality ours_quality_at_baseline_frame;
+  double mean_patched_fraction = 0;  // patch_changes: of the layer pixels, per timed frame of ours
 };
 Result<RealtimeReport> run_realtime(const RealtimeCase& c);
 // The side-by-side target measurement run_realtime makes (frames after the first are timed).

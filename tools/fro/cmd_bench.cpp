@@ -71,7 +71,10 @@ class BenchCommand final : public cli::Command {
     o.option("--baseline-frames", &baseline_frames_, "realtime: warm frames timed for the (slow) baseline");
     o.option("--realtime-start", &realtime_start_,
              "realtime: warm (each frame from the previous frame's layers, the issue's case) | blend (each frame from its "
-             "own linear blending, both sides)");
+             "own linear blending, both sides) | patched (the previous layers, the frame's own blending where the "
+             "blending changed: solver::patched_warm_start, both sides)");
+    o.option("--realtime-patch-margin", &realtime_patch_margin_,
+             "realtime, --realtime-start patched: layer pixels the changed region grows by (default 2)");
     o.option("--prior-weight", &prior_weight_,
              "ours: SART's pull toward the start layers (fro solve --prior-weight; 0: the paper's plain SART, as the baseline)");
     o.option("--threads", &threads_, "OpenMP threads for ours (0: the runtime's default); the baseline is single-threaded");
@@ -165,8 +168,10 @@ class BenchCommand final : public cli::Command {
     if (case_ != "offline" && case_ != "offline_exact" && case_ != "realtime" && case_ != "adaptive" && case_ != "numerics" &&
         case_ != "all")
       return InvalidArgument("--case: expected offline|offline_exact|realtime|adaptive|numerics|all, got '" + case_ + "'");
-    if (realtime_start_ != "warm" && realtime_start_ != "blend")
-      return InvalidArgument("--realtime-start: expected warm|blend, got '" + realtime_start_ + "'");
+    if (realtime_start_ != "warm" && realtime_start_ != "blend" && realtime_start_ != "patched")
+      return InvalidArgument("--realtime-start: expected warm|blend|patched, got '" + realtime_start_ + "'");
+    if (realtime_patch_margin_ < 0 || realtime_patch_margin_ > 64)
+      return InvalidArgument("--realtime-patch-margin: must be in [0, 64] layer pixels, got " + std::to_string(realtime_patch_margin_));
     if (targets_ != "exact" && targets_ != "fast") return InvalidArgument("--targets: expected exact|fast, got '" + targets_ + "'");
     if (case_ == "adaptive") return adaptive_cases();
     if (case_ == "numerics") return numerics_case();
@@ -204,7 +209,8 @@ class BenchCommand final : public cli::Command {
       spec.retina = {700, 350, 38.0, 19.0};
       FRO_ASSIGN_OR_RETURN(auto frames, solver::baseline::moving_object_sequence(geometry(), 1.0, 0.4, 0.10, 0.5, frames_));
       solver::baseline::RealtimeCase rc{spec, options(solver::ModelKind::kFast, 5), std::move(frames), !no_baseline_,
-                                        baseline_frames_, !no_quality_, q_options, realtime_start_ == "warm"};
+                                        baseline_frames_, !no_quality_, q_options, realtime_start_ != "blend",
+                                        realtime_start_ == "patched", realtime_patch_margin_};
       FRO_ASSIGN_OR_RETURN(RealtimeReport r, solver::baseline::run_realtime(rc));
       const bool q = !no_quality_;
       nlohmann::json j = {{"name", "realtime"},
@@ -217,6 +223,10 @@ class BenchCommand final : public cli::Command {
                           {"goal_met", r.solves_per_s >= 30.0},
                           {"ours", side_json(r.ours, q)}};
       if (q) j["worst_gaze_fpsnr_db"] = r.ours.quality.worst_gaze_fpsnr_db;
+      if (realtime_start_ == "patched") {
+        j["patch_margin_px"] = realtime_patch_margin_;
+        j["mean_patched_fraction"] = r.mean_patched_fraction;
+      }
       if (r.streaming_targets.measured) {
         const auto& st = r.streaming_targets;
         j["targets_full_s"] = st.full_s;
@@ -431,6 +441,7 @@ class BenchCommand final : public cli::Command {
   double adaptive_samples_per_blur_ = 0;
   double prior_weight_ = 0;
   std::string realtime_start_ = "warm";
+  int realtime_patch_margin_ = 2;
   std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views", targets_ = "exact";
   std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
