@@ -147,6 +147,13 @@ inline float sample_interleaved(const float* img, int C, int ch, const detail::B
   return top + t.fy * (bot - top);
 }
 
+// The map from layer pixels to a plane's pixels that the blend looks along: the pinhole at the
+// resting pupil centre, looking along +z. One for the blend and for update_linear_blend's boxes.
+detail::PlaneMap blend_plane_map(const optics::ImageSampling& layer, double depth_d, const optics::ImageSampling& plane) {
+  View origin;
+  return detail::make_plane_map(origin, origin.samples.front(), layer, depth_d, plane);
+}
+
 // Linear blending of layer j at the given pixels of its sampling, written into `out` (the layer's
 // image, CV_32FC<channels>). Each pixel's value depends on that pixel's ray alone. The planes are
 // sampled where they are (no per-call copy of a plane: a stream's update blends a few thousand
@@ -159,7 +166,6 @@ void blend_layer_pixels(const Scene& scene, int channels, const optics::LayerSta
   std::vector<size_t> order(scene.planes.size());
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return scene.planes[a].depth_d > scene.planes[b].depth_d; });
-  View origin;  // pinhole at the resting pupil centre, looking along +z
   const size_t n = pixels.size();
   std::vector<float> acc(n * channels, 0.f), transmit(n, 1.f);
   for (size_t pi : order) {
@@ -178,7 +184,7 @@ void blend_layer_pixels(const Scene& scene, int channels, const optics::LayerSta
     const float* alp = alpha.empty() ? nullptr : alpha.ptr<float>();
     const auto pfov = p.fov_deg.value_or(fov);
     const optics::ImageSampling plane{p.color.cols, p.color.rows, pfov.first, pfov.second};
-    const detail::PlaneMap pm = detail::make_plane_map(origin, origin.samples.front(), ls, p.depth_d, plane);
+    const detail::PlaneMap pm = blend_plane_map(ls, p.depth_d, plane);
     const float wj = static_cast<float>(blend_weights(stack, p.depth_d)[j]);
 #pragma omp parallel for schedule(static) if (n > 8192)
     for (std::int64_t i = 0; i < static_cast<std::int64_t>(n); ++i) {
@@ -256,7 +262,6 @@ Result<std::vector<cv::Mat>> update_linear_blend(const Scene& previous_scene, co
   // bilinear neighbour) on some plane: each plane's changed box, grown by one pixel, mapped back
   // through the inverse of the layer-to-plane homography (its corners bound the image of a box).
   const auto fov = detail::rig_fov(stack);
-  View origin;  // the pinhole linear_blend looks through
   std::vector<cv::Rect> boxes(stack.layers.size());
   for (size_t k = 0; k < scene.planes.size(); ++k) {
     const ScenePlane &a = previous_scene.planes[k], &b = scene.planes[k];
@@ -275,7 +280,7 @@ Result<std::vector<cv::Mat>> update_linear_blend(const Scene& previous_scene, co
     const optics::ImageSampling plane{b.color.cols, b.color.rows, pfov.first, pfov.second};
     for (size_t j = 0; j < stack.layers.size(); ++j) {
       const auto& ls = stack.layers[j].sampling;
-      const detail::PlaneMap pm = detail::make_plane_map(origin, optics::PupilSample{}, ls, b.depth_d, plane);
+      const detail::PlaneMap pm = blend_plane_map(ls, b.depth_d, plane);
       const cv::Matx33d H(pm.a[0], pm.a[1], pm.a[2], pm.b[0], pm.b[1], pm.b[2], pm.c[0], pm.c[1], pm.c[2]);
       const cv::Matx33d inv = H.inv();
       double lc0 = 1e300, lc1 = -1e300, lr0 = 1e300, lr1 = -1e300;
@@ -817,8 +822,9 @@ Result<detail::FastTargetReport> Solver::render_targets(const Scene& scene) {
   FRO_RETURN_IF_ERROR(validate(scene));
   const double t0 = now_s();
   FRO_RETURN_IF_ERROR(im.make_fast_targets());
-  FRO_ASSIGN_OR_RETURN(im.rendered_report, im.fast_targets->render(scene, scene.channels()));
-  im.rendered_channels = scene.channels();
+  const int channels = scene.channels();
+  FRO_ASSIGN_OR_RETURN(im.rendered_report, im.fast_targets->render(scene, channels));
+  im.rendered_channels = channels;
   im.rendered_s = now_s() - t0;
   return im.rendered_report;
 }
