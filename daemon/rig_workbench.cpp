@@ -17,6 +17,7 @@
 #include "display/patterns.h"
 #include "sim/firmware/sim_firmware.h"
 #include "sim/rig.h"
+#include "solver/adaptive.h"
 #include "solver/contrast.h"
 #include "solver/metrics.h"
 #include "solver/solution_io.h"
@@ -665,6 +666,7 @@ Result<StreamSetup> RigWorkbench::stream(const StreamStartRequest& request) {
   sr.method = c.solver.method;
   FRO_ASSIGN_OR_RETURN(solver::SolveOptions options, solve_options(sr, rig::solver_preset(c.solver, "realtime")));
   options.start = solver::StartKind::kAuto;
+  FRO_ASSIGN_OR_RETURN(options.targets, solver::parse_target_kind(c.stream.targets));
   if (c.stream.iterations > 0) options.iterations = c.stream.iterations;
   auto stopping = std::make_shared<std::atomic<bool>>(false);
   options.cancel = [stopping] { return stopping->load(); };
@@ -695,17 +697,27 @@ Result<StreamSetup> RigWorkbench::stream(const StreamStartRequest& request) {
     }
     return Status::Ok();
   };
-  // The solver renders the target retinal images inside its solve (solver::Solver has no separate
-  // entry for them), so this stage checks the frame's scene and hands it on as the targets' source.
+  // The solver renders the target retinal images inside its solve (the stages may run on different
+  // threads, and Solver::render_targets holds its targets for the very next solve of the same
+  // solver), so this stage checks the frame's scene and hands it on as the targets' source.
   setup.stages.targets = [](StreamFrame& f) -> Status {
     auto scene = std::any_cast<std::shared_ptr<const solver::Scene>>(f.scene);
     FRO_RETURN_IF_ERROR(solver::validate(*scene));
     f.targets = scene;
     return Status::Ok();
   };
-  setup.stages.solve = [solver](StreamFrame& f, const StreamFrame* previous) -> Status {
+  // stream.start: "previous" warm-starts from the last solved frame; "blend" (no warm layers: the
+  // options' auto start) starts every frame from its own blend, so a moving object leaves no ghost;
+  // "auto" warm-starts only while the scene is the last solved frame's, pixel for pixel.
+  const std::string start = c.stream.start;
+  setup.stages.solve = [solver, start](StreamFrame& f, const StreamFrame* previous) -> Status {
     auto scene = std::any_cast<std::shared_ptr<const solver::Scene>>(f.targets);
-    Result<solver::SolveResult> r = solver->solve(*scene, previous && !previous->layers.empty() ? &previous->layers : nullptr);
+    bool warm = start != "blend" && previous && !previous->layers.empty();
+    if (warm && start == "auto") {
+      const auto* before = std::any_cast<std::shared_ptr<const solver::Scene>>(&previous->targets);
+      warm = before && *before && (*before == scene || solver::scene_changed_fraction(**before, *scene) == 0);
+    }
+    Result<solver::SolveResult> r = solver->solve(*scene, warm ? &previous->layers : nullptr);
     if (!r.ok()) return r.status();
     if (r->summary.termination == solver::Termination::kCancelled) return Cancelled("stream: solve abandoned at the stop");
     f.layers = std::move(r->layers);
@@ -724,6 +736,8 @@ Result<StreamSetup> RigWorkbench::stream(const StreamStartRequest& request) {
                        {"method", c.solver.method},
                        {"model", solver::to_string(options.model)},
                        {"iterations", options.iterations},
+                       {"start", c.stream.start},
+                       {"targets", c.stream.targets},
                        {"retina_res", {spec.retina.width, spec.retina.height}},
                        {"gazes", spec.gazes.size()},
                        {"pupil_samples", spec.pupil_samples},

@@ -256,6 +256,10 @@ Result<RigConfig> parse_rig_config(const nlohmann::json& json, const std::string
       else (void)s.string_or("focus_d", "");
       c.stream.pupil_samples = s.integer_or("pupil_samples", c.stream.pupil_samples, {1, 64});
       c.stream.iterations = s.integer_or("iters", c.stream.iterations, {0, 10000});
+      c.stream.start = s.string_or("start", c.stream.start);
+      s.check_choice("start", c.stream.start, {"auto", "blend", "previous"});
+      c.stream.targets = s.string_or("targets", c.stream.targets);
+      s.check_choice("targets", c.stream.targets, {"fast", "exact"});
       FRO_RETURN_IF_ERROR(s.finish().with_context(what));
     }
   } else {
@@ -310,7 +314,7 @@ nlohmann::json to_json(const RigConfig& c) {
       {"stream",
        {{"fps", c.stream.fps}, {"queue_depth", c.stream.queue_depth}, {"retina_res", {c.stream.retina_width_px, c.stream.retina_height_px}},
         {"gazes_deg", c.stream.gazes_deg}, {"focus_d", c.stream.focus_d}, {"pupil_samples", c.stream.pupil_samples},
-        {"iters", c.stream.iterations}}},
+        {"iters", c.stream.iterations}, {"start", c.stream.start}, {"targets", c.stream.targets}}},
       {"calibration_file", c.calibration_file},
       {"sim", c.sim},
       {"sim_stage_speedup", c.sim_stage_speedup},

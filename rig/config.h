@@ -77,6 +77,15 @@ struct StreamConfig {
   std::vector<double> focus_d = {0.4, 0.7, 1.0};
   int pupil_samples = 5;
   int iterations = 0;
+  // Where each frame's solve starts: "previous" (the last solved frame's layers: a still scene goes
+  // on converging frame after frame, but a moving object ghosts where it was), "blend" (the frame's
+  // own linear blend: no ghost; the blend costs about 12 % of the rate at the realtime size,
+  // docs/PERFORMANCE.md), or "auto": previous while the scene is unchanged, blend when it changed.
+  std::string start = "auto";
+  // The target retinal images: "fast" (each scene plane blurred and warped by the fast model, as
+  // the solver's realtime preset does) or "exact" (traced; several times the cost of the
+  // iterations at the stream's size).
+  std::string targets = "fast";
 };
 
 struct NetworkConfig {

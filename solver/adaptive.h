@@ -133,9 +133,9 @@ Result<SolveResult> solve_adaptive(const Scene& scene, const ProblemSpec& spec, 
 // Streaming: frames of one geometry. A frame whose scene equals the previous one (same planes, same
 // pixels) is not solved again. With fast targets (SolveOptions::targets), the stream also renders
 // each changed frame's targets incrementally (only the tiles the change reaches); a frame whose
-// targets come out unchanged is not solved again either. Any other frame is solved warm-started
-// from the previous layers. (Solver::solve renders its own targets today, so a solved frame's
-// targets are rendered twice: the incremental render costs tile_fraction of a full one.)
+// targets come out unchanged is not solved again either, and a solved frame's targets are rendered
+// once (Solver::render_targets, then the solve uses them). Any other frame is solved warm-started
+// from the previous layers.
 class AdaptiveStream {
  public:
   static Result<std::unique_ptr<AdaptiveStream>> create(const ProblemSpec& spec, const SolveOptions& options);

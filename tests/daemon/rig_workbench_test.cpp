@@ -3,10 +3,12 @@
 // standalone command (`fro calibrate`) does.
 #include <atomic>
 #include <filesystem>
+#include <optional>
 
 #include <unistd.h>
 
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "daemon/rig_workbench.h"
@@ -79,6 +81,69 @@ TEST(RigWorkbench, ColourCalibrationAndSweepAfterTheAxisCalibrationSeeTheWholeSe
   const cv::Mat photo = cv::imread((dir / (*s)["captures"][0]["file"].get<std::string>()).string(), cv::IMREAD_UNCHANGED);
   EXPECT_EQ(photo.size(), cv::Size(config.camera.width_px, config.camera.height_px));
   fs::remove_all(dir);
+}
+
+
+// stream.start: the layers of frame `last` of a stream of the builtin scene (still or animated),
+// every frame from `first` on solved after the one before it, as the pipeline does.
+std::vector<cv::Mat> streamed_layers(const std::string& start, const std::string& source, uint64_t first, uint64_t last) {
+  rig::RigConfig config = quick_config();
+  config.stream.start = start;
+  config.stream.retina_width_px = 175;
+  config.stream.retina_height_px = 88;
+  config.stream.gazes_deg = {0};
+  config.stream.focus_d = {0.4, 1.0};
+  config.stream.pupil_samples = 3;
+  config.stream.iterations = 3;
+  Result<std::unique_ptr<RigWorkbench>> bench = RigWorkbench::create(config);
+  EXPECT_TRUE(bench.ok()) << bench.status().to_string();
+  if (!bench.ok()) return {};
+  EXPECT_TRUE((*bench)->load_scene({"builtin:fig4"}).ok());
+  StreamStartRequest request;
+  request.source = source;
+  request.fps = 2;  // animated: the picture moves 10 px a frame
+  Result<StreamSetup> setup = (*bench)->stream(request);
+  EXPECT_TRUE(setup.ok()) << setup.status().to_string();
+  if (!setup.ok()) return {};
+  EXPECT_EQ(setup->description["start"], start);
+  EXPECT_EQ(setup->description["targets"], "fast");
+  std::optional<StreamFrame> previous;
+  for (uint64_t i = first; i <= last; ++i) {
+    StreamFrame f;
+    f.index = i;
+    EXPECT_TRUE(setup->stages.source(f).ok());
+    EXPECT_TRUE(setup->stages.targets(f).ok());
+    const Status solved = setup->stages.solve(f, previous ? &*previous : nullptr);
+    EXPECT_TRUE(solved.ok()) << solved.to_string();
+    previous = std::move(f);
+  }
+  return previous ? previous->layers : std::vector<cv::Mat>{};
+}
+
+bool same_layers(const std::vector<cv::Mat>& a, const std::vector<cv::Mat>& b) {
+  if (a.size() != b.size() || a.empty()) return false;
+  for (size_t j = 0; j < a.size(); ++j)
+    if (a[j].size() != b[j].size() || a[j].type() != b[j].type() || cv::norm(a[j], b[j], cv::NORM_INF) != 0) return false;
+  return true;
+}
+
+// The blend start makes each frame of a moving scene independent of the frames before it, so
+// nothing of where the object was survives (the warm start's ghost); "previous" carries them on;
+// the default, auto, starts a changed frame from its blend and warm-starts an unchanged one.
+TEST(RigWorkbench, AStreamStartsAChangedFrameFromItsOwnBlendUnlessToldToWarmStart) {
+  EXPECT_EQ(rig::default_config().stream.start, "auto");
+  const std::vector<cv::Mat> alone = streamed_layers("blend", "animated", 3, 3);
+  ASSERT_FALSE(alone.empty());
+  EXPECT_TRUE(same_layers(alone, streamed_layers("blend", "animated", 0, 3)));
+  EXPECT_TRUE(same_layers(alone, streamed_layers("auto", "animated", 0, 3)));
+  const std::vector<cv::Mat> warm_alone = streamed_layers("previous", "animated", 3, 3);
+  EXPECT_TRUE(same_layers(alone, warm_alone));  // the first frame has nothing to warm-start from
+  EXPECT_FALSE(same_layers(warm_alone, streamed_layers("previous", "animated", 0, 3)));
+
+  // A still scene: auto goes on from the previous frame's layers, as "previous" does.
+  const std::vector<cv::Mat> still_warm = streamed_layers("previous", "still", 0, 3);
+  EXPECT_TRUE(same_layers(still_warm, streamed_layers("auto", "still", 0, 3)));
+  EXPECT_FALSE(same_layers(still_warm, streamed_layers("blend", "still", 0, 3)));
 }
 
 }  // namespace

@@ -51,6 +51,14 @@ TEST(RigConfig, ErrorsNameTheFileAndTheField) {
   EXPECT_NE(parse(j).message().find("solver.method"), std::string::npos);
 
   j = default_json();
+  j["stream"]["start"] = "warm";
+  EXPECT_NE(parse(j).message().find("stream.start"), std::string::npos) << parse(j).message();
+  j["stream"]["start"] = "previous";
+  EXPECT_TRUE(parse(j).ok());
+  j["stream"]["targets"] = "traced";
+  EXPECT_NE(parse(j).message().find("stream.targets"), std::string::npos) << parse(j).message();
+
+  j = default_json();
   j["layers"][0]["panel"] = "nocolon";
   EXPECT_NE(parse(j).message().find("layers[0].panel"), std::string::npos);
 
