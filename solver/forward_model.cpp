@@ -254,23 +254,54 @@ void merged_row(const ModelSetup& setup, const std::vector<std::int64_t>& offset
   }
 }
 
-// Bytes per merged row, measured on a sample of rows of every view.
+// The precomputed rows are stored as windows of kWindow consecutive columns: a row is a list of
+// windows, each a first column and kWindow values (zero where the row has no tap). The merged runs
+// of a footprint are 2 to 7 values long at the paper's sizes, so a window holds a whole run, and a
+// product loads and multiplies whole vectors with no per-run length: no masks and no branches on the
+// run's length, which cost more than the zeros' arithmetic (docs/PERFORMANCE.md, session 7). A
+// longer run takes several windows; a window that would reach past the last column is moved back
+// (its values shifted with it), so every load stays inside x.
+constexpr int kWindow = 8;
+
+// Appends the windows of one row's merged runs: their first columns to `starts`, kWindow values
+// each to `vals` (n_cols >= kWindow).
+void append_windows(const std::vector<Run>& runs, const std::vector<float>& run_vals, std::int64_t n_cols,
+                    std::vector<std::int32_t>& starts, std::vector<float>& vals) {
+  size_t v = 0;
+  for (const Run& run : runs) {
+    for (int off = 0; off < run.len; off += kWindow) {
+      const int n = std::min(kWindow, run.len - off);
+      const std::int64_t first = run.col + off;
+      const std::int64_t start = std::min<std::int64_t>(first, n_cols - kWindow);
+      const size_t base = vals.size();
+      vals.resize(base + kWindow, 0.f);
+      for (int i = 0; i < n; ++i) vals[base + static_cast<size_t>(first - start + i)] = run_vals[v + static_cast<size_t>(off + i)];
+      starts.push_back(static_cast<std::int32_t>(start));
+    }
+    v += static_cast<size_t>(run.len);
+  }
+}
+
+// Bytes per precomputed row, measured on a sample of rows of every view.
 double mean_row_bytes(const ModelSetup& setup, const std::vector<ViewMaps>& maps, const std::vector<std::int32_t>& kept) {
   std::vector<std::int64_t> offsets{0};
   for (const auto& l : setup.stack.layers) offsets.push_back(offsets.back() + l.sampling.pixel_count());
   RowScratch sc;
   std::vector<Run> runs;
   std::vector<float> vals;
-  std::int64_t rows = 0;
+  std::int64_t rows = 0, windows = 0;
   const size_t probes = std::min<size_t>(kept.size(), 24);
   for (size_t v = 0; v < maps.size(); v += std::max<size_t>(1, maps.size() / 12)) {
     for (size_t i = 0; i < probes; ++i) {
+      runs.clear();
+      vals.clear();
       merged_row(setup, offsets, maps[v], kept[(i * 7919 + kept.size() / 2) % kept.size()], sc, runs, vals);
+      for (const Run& r : runs) windows += (r.len + kWindow - 1) / kWindow;
       ++rows;
     }
   }
-  // Bytes per row: values, runs, and the two row pointers.
-  return rows ? (4.0 * vals.size() + 8.0 * runs.size()) / rows + 16.0 : 0.0;
+  // Bytes per row: the windows' values and first columns, and the row pointer.
+  return rows ? (4.0 * (kWindow + 1) * static_cast<double>(windows)) / static_cast<double>(rows) + 8.0 : 0.0;
 }
 
 constexpr std::int64_t kBlockRows = 2048;
@@ -281,66 +312,37 @@ class ExactModel final : public ForwardModel {
     const double t0 = now_s();
     maps_ = build_view_maps(setup_);
     const double bytes = mean_row_bytes(setup_, maps_, kept_rows_) * static_cast<double>(rows()) * 1.1;
-    if (setup_.precompute_budget_bytes > 0 && bytes <= static_cast<double>(setup_.precompute_budget_bytes)) precompute();
+    // Windows need kWindow columns; a smaller problem (tests) is traced matrix-free.
+    if (setup_.precompute_budget_bytes > 0 && bytes <= static_cast<double>(setup_.precompute_budget_bytes) && cols() >= kWindow)
+      precompute();
     setup_seconds_ = now_s() - t0;
   }
-  std::string name() const override { return precomputed_ ? "exact (merged sparse rows, runs)" : "exact (matrix-free)"; }
+  std::string name() const override { return precomputed_ ? "exact (merged sparse rows, windows)" : "exact (matrix-free)"; }
 
   std::uint64_t memory_bytes() const override {
     std::uint64_t b = 0;
-    for (const auto& blk : blocks_)
-      b += (blk.run_ptr.capacity() + blk.val_ptr.capacity()) * 8 + blk.runs.capacity() * sizeof(Run) + blk.val.capacity() * 4;
+    for (const auto& blk : blocks_) b += blk.window_ptr.capacity() * 8 + blk.starts.capacity() * 4 + blk.val.capacity() * 4;
     for (const auto& m : maps_)
       for (const auto& lm : m.layers) b += lm.maps.capacity() * sizeof(PlaneMap);
     return b;
   }
 
   void apply(const float* x, float* y) const override {
+    if (precomputed_) return apply_windows<1>(x, y);
     const std::int64_t nb = num_blocks();
 #pragma omp parallel for schedule(dynamic) if (nb > 16)
     for (std::int64_t b = 0; b < nb; ++b) {
       const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
-      if (precomputed_) {
-        const Block& blk = blocks_[b];
-        for (std::int64_t r = r0; r < r1; ++r) {
-          float acc = 0;
-          const float* v = blk.val.data() + blk.val_ptr[r - r0];
-          for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
-            const float* xs = x + blk.runs[k].col;
-            const int n = blk.runs[k].len;
-#pragma omp simd reduction(+ : acc)
-            for (int i = 0; i < n; ++i) acc += v[i] * xs[i];
-            v += n;
-          }
-          y[r] = acc;
-        }
-      } else {
-        for (std::int64_t r = r0; r < r1; ++r) y[r] = free_row_apply(r, x);
-      }
+      for (std::int64_t r = r0; r < r1; ++r) y[r] = free_row_apply(r, x);
     }
   }
 
   void adjoint(const float* y, float* x) const override {
+    if (precomputed_) return adjoint_windows<1>(y, x);
     scatter_in_fixed_order(cols(), x, [&](std::int64_t b, float* local) {
       const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
-      if (precomputed_) {
-        const Block& blk = blocks_[b];
-        for (std::int64_t r = r0; r < r1; ++r) {
-          const float yr = y[r];
-          if (yr == 0.f) continue;
-          const float* v = blk.val.data() + blk.val_ptr[r - r0];
-          for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
-            float* xs = local + blk.runs[k].col;
-            const int len = blk.runs[k].len;
-#pragma omp simd
-            for (int i = 0; i < len; ++i) xs[i] += v[i] * yr;
-            v += len;
-          }
-        }
-      } else {
-        for (std::int64_t r = r0; r < r1; ++r)
-          if (y[r] != 0.f) free_row_adjoint(r, y[r], local);
-      }
+      for (std::int64_t r = r0; r < r1; ++r)
+        if (y[r] != 0.f) free_row_adjoint(r, y[r], local);
     });
   }
 
@@ -370,56 +372,63 @@ class ExactModel final : public ForwardModel {
     }
   }
 
-  // C channels in one pass over the precomputed runs: each value is loaded once for C products
-  // (the runs are what the products stream from memory). The matrix-free path and C > 4 take the
-  // per-channel default.
+  // C channels in one pass over the precomputed windows: each value is loaded once for C products
+  // (the windows are what the products stream from memory). The matrix-free path and C > 4 take
+  // the per-channel default.
   void apply_channels(const float* x, float* y, int C) const override {
     if (C == 1) return apply(x, y);
-    if (precomputed_ && C == 2) return apply_runs<2>(x, y);
-    if (precomputed_ && C == 3) return apply_runs<3>(x, y);
-    if (precomputed_ && C == 4) return apply_runs<4>(x, y);
+    if (precomputed_ && C == 2) return apply_windows<2>(x, y);
+    if (precomputed_ && C == 3) return apply_windows<3>(x, y);
+    if (precomputed_ && C == 4) return apply_windows<4>(x, y);
     ForwardModel::apply_channels(x, y, C);
   }
   void adjoint_channels(const float* y, float* x, int C) const override {
     if (C == 1) return adjoint(y, x);
-    if (precomputed_ && C == 2) return adjoint_runs<2>(y, x);
-    if (precomputed_ && C == 3) return adjoint_runs<3>(y, x);
-    if (precomputed_ && C == 4) return adjoint_runs<4>(y, x);
+    if (precomputed_ && C == 2) return adjoint_windows<2>(y, x);
+    if (precomputed_ && C == 3) return adjoint_windows<3>(y, x);
+    if (precomputed_ && C == 4) return adjoint_windows<4>(y, x);
     ForwardModel::adjoint_channels(y, x, C);
   }
 
  private:
+  struct Block {
+    std::vector<std::int64_t> window_ptr;  // per row, into starts; window k's values: val[k kWindow ..]
+    std::vector<std::int32_t> starts;      // the first column of each window
+    std::vector<float> val;                // kWindow per window
+  };
+
+  std::int64_t num_blocks() const { return (rows() + kBlockRows - 1) / kBlockRows; }
+
   template <int C>
-  void apply_runs(const float* x, float* y) const {
+  void apply_windows(const float* x, float* y) const {
     const std::int64_t nb = num_blocks();
 #pragma omp parallel for schedule(dynamic) if (nb > 16)
     for (std::int64_t b = 0; b < nb; ++b) {
       const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
       const Block& blk = blocks_[b];
       for (std::int64_t r = r0; r < r1; ++r) {
+        const std::int64_t k0 = blk.window_ptr[r - r0], k1 = blk.window_ptr[r - r0 + 1];
 #ifdef __AVX2__
-        if constexpr (C == 3) {
-          row_apply3(blk, r - r0, x, y + r * 3);
+        if constexpr (C == 1 || C == 3) {
+          row_apply_avx2<C>(blk, k0, k1, x, y + r * C);
           continue;
         }
 #endif
         float acc[C] = {};
-        const float* v = blk.val.data() + blk.val_ptr[r - r0];
-        for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
-          const float* xs = x + static_cast<std::int64_t>(blk.runs[k].col) * C;
-          const int n = blk.runs[k].len;
-          for (int i = 0; i < n; ++i)
+        for (std::int64_t k = k0; k < k1; ++k) {
+          const float* v = blk.val.data() + k * kWindow;
+          const float* xs = x + static_cast<std::int64_t>(blk.starts[k]) * C;
+          for (int i = 0; i < kWindow; ++i)
             for (int c = 0; c < C; ++c) acc[c] += v[i] * xs[i * C + c];
-          v += n;
         }
         for (int c = 0; c < C; ++c) y[r * C + c] = acc[c];
       }
     }
   }
 
-  // adjoint() for C interleaved channels, in the same fixed order.
+  // adjoint() for C interleaved channels, in the fixed order.
   template <int C>
-  void adjoint_runs(const float* y, float* x) const {
+  void adjoint_windows(const float* y, float* x) const {
     scatter_in_fixed_order(cols() * C, x, [&](std::int64_t b, float* local) {
       const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
       const Block& blk = blocks_[b];
@@ -428,106 +437,98 @@ class ExactModel final : public ForwardModel {
         bool any = false;
         for (int c = 0; c < C; ++c) yr[c] = y[r * C + c], any |= yr[c] != 0.f;
         if (!any) continue;
+        const std::int64_t k0 = blk.window_ptr[r - r0], k1 = blk.window_ptr[r - r0 + 1];
 #ifdef __AVX2__
-        if constexpr (C == 3) {
-          row_adjoint3(blk, r - r0, yr, local);
+        if constexpr (C == 1 || C == 3) {
+          row_adjoint_avx2<C>(blk, k0, k1, yr, local);
           continue;
         }
 #endif
-        const float* v = blk.val.data() + blk.val_ptr[r - r0];
-        for (std::int64_t k = blk.run_ptr[r - r0]; k < blk.run_ptr[r - r0 + 1]; ++k) {
-          float* xs = local + static_cast<std::int64_t>(blk.runs[k].col) * C;
-          const int len = blk.runs[k].len;
-          for (int i = 0; i < len; ++i)
+        for (std::int64_t k = k0; k < k1; ++k) {
+          const float* v = blk.val.data() + k * kWindow;
+          float* xs = local + static_cast<std::int64_t>(blk.starts[k]) * C;
+          for (int i = 0; i < kWindow; ++i)
             for (int c = 0; c < C; ++c) xs[i * C + c] += v[i] * yr[c];
-          v += len;
         }
       }
     });
   }
 
-  struct Block;
 #ifdef __AVX2__
-  // Three interleaved channels, 8 floats at a time. A run of n values meets 3n consecutive floats
-  // of x; each group of 8 values is widened to 24 (v0 v0 v0 v1 ...: three permutes) for three
-  // vectors of x. Element e of a run is channel e mod 3, so the three vectors of a group hold the
-  // channels in three fixed lane patterns, one accumulator each, summed per channel at the row's
-  // end. Tails are masked loads (masked lanes read nothing, give 0).
-  static __m256i first_lanes(int n) {
-    static const std::int32_t bits[16] = {-1, -1, -1, -1, -1, -1, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0};
-    __m256i m;
-    std::memcpy(&m, bits + 8 - std::clamp(n, 0, 8), sizeof m);
-    return m;
-  }
-  static __m256 widen3(__m256 v, int q) {
+  // A window of 8 values meets 8 C consecutive floats of x. C = 1: one vector. C = 3: 24 floats,
+  // three vectors; the 8 values are widened to 24 (v0 v0 v0 v1 ...: three permutes), and element e
+  // of the window is channel e mod 3, so the three vectors hold the channels in three fixed lane
+  // patterns, one accumulator each, summed per channel at the row's end.
+  static_assert(kWindow == 8, "the AVX2 kernels take a window as one vector of values");
+  static __m256i widen3_index(int q) {
     static const std::int32_t idx[3][8] = {{0, 0, 0, 1, 1, 1, 2, 2}, {2, 3, 3, 3, 4, 4, 4, 5}, {5, 5, 6, 6, 6, 7, 7, 7}};
     __m256i i;
     std::memcpy(&i, idx[q], sizeof i);
-    return _mm256_permutevar8x32_ps(v, i);
+    return i;
   }
   // Lane l of accumulator q holds channel (l + 2 q) mod 3.
   static int lane_channel(int q, int l) { return (l + 2 * q) % 3; }
 
-  void row_apply3(const Block& blk, std::int64_t row, const float* x, float* y3) const {
-    __m256 acc[3] = {_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps()};
-    const float* v = blk.val.data() + blk.val_ptr[row];
-    for (std::int64_t k = blk.run_ptr[row]; k < blk.run_ptr[row + 1]; ++k) {
-      const float* xs = x + static_cast<std::int64_t>(blk.runs[k].col) * 3;
-      const int n = blk.runs[k].len;
-      for (int i = 0; i < n; i += 8) {
-        const int nv = std::min(8, n - i), ne = 3 * nv;
-        const __m256 vv = nv == 8 ? _mm256_loadu_ps(v + i) : _mm256_maskload_ps(v + i, first_lanes(nv));
-        for (int q = 0; q < 3 && 8 * q < ne; ++q) {
-          const float* xe = xs + 3 * i + 8 * q;
-          const __m256 xq = ne - 8 * q >= 8 ? _mm256_loadu_ps(xe) : _mm256_maskload_ps(xe, first_lanes(ne - 8 * q));
-          acc[q] = _mm256_fmadd_ps(widen3(vv, q), xq, acc[q]);
-        }
+  template <int C>
+  void row_apply_avx2(const Block& blk, std::int64_t k0, std::int64_t k1, const float* x, float* yr) const {
+    const float* v = blk.val.data();
+    const std::int32_t* starts = blk.starts.data();
+    if constexpr (C == 1) {
+      __m256 acc = _mm256_setzero_ps();
+      for (std::int64_t k = k0; k < k1; ++k)
+        acc = _mm256_fmadd_ps(_mm256_loadu_ps(v + k * kWindow), _mm256_loadu_ps(x + starts[k]), acc);
+      float lanes[8];
+      _mm256_storeu_ps(lanes, acc);
+      float sum = 0.f;
+      for (int l = 0; l < 8; ++l) sum += lanes[l];
+      yr[0] = sum;
+    } else {
+      const __m256i i0 = widen3_index(0), i1 = widen3_index(1), i2 = widen3_index(2);
+      __m256 a0 = _mm256_setzero_ps(), a1 = _mm256_setzero_ps(), a2 = _mm256_setzero_ps();
+      for (std::int64_t k = k0; k < k1; ++k) {
+        const __m256 vv = _mm256_loadu_ps(v + k * kWindow);
+        const float* xs = x + static_cast<std::int64_t>(starts[k]) * 3;
+        a0 = _mm256_fmadd_ps(_mm256_permutevar8x32_ps(vv, i0), _mm256_loadu_ps(xs), a0);
+        a1 = _mm256_fmadd_ps(_mm256_permutevar8x32_ps(vv, i1), _mm256_loadu_ps(xs + 8), a1);
+        a2 = _mm256_fmadd_ps(_mm256_permutevar8x32_ps(vv, i2), _mm256_loadu_ps(xs + 16), a2);
       }
-      v += n;
+      float lanes[3][8];
+      _mm256_storeu_ps(lanes[0], a0);
+      _mm256_storeu_ps(lanes[1], a1);
+      _mm256_storeu_ps(lanes[2], a2);
+      float sum[3] = {0.f, 0.f, 0.f};
+      for (int q = 0; q < 3; ++q)
+        for (int l = 0; l < 8; ++l) sum[lane_channel(q, l)] += lanes[q][l];
+      yr[0] = sum[0], yr[1] = sum[1], yr[2] = sum[2];
     }
-    float lanes[3][8];
-    for (int q = 0; q < 3; ++q) _mm256_storeu_ps(lanes[q], acc[q]);
-    float sum[3] = {0.f, 0.f, 0.f};
-    for (int q = 0; q < 3; ++q)
-      for (int l = 0; l < 8; ++l) sum[lane_channel(q, l)] += lanes[q][l];
-    y3[0] = sum[0], y3[1] = sum[1], y3[2] = sum[2];
   }
 
-  // x[(col + i) 3 + c] += v_i y_c: per element the fused multiply-add of the C = 1 adjoint.
-  static void row_adjoint3(const Block& blk, std::int64_t row, const float* yr, float* x) {
-    const __m256 yq[3] = {_mm256_setr_ps(yr[0], yr[1], yr[2], yr[0], yr[1], yr[2], yr[0], yr[1]),
-                          _mm256_setr_ps(yr[2], yr[0], yr[1], yr[2], yr[0], yr[1], yr[2], yr[0]),
-                          _mm256_setr_ps(yr[1], yr[2], yr[0], yr[1], yr[2], yr[0], yr[1], yr[2])};
-    const float* v = blk.val.data() + blk.val_ptr[row];
-    for (std::int64_t k = blk.run_ptr[row]; k < blk.run_ptr[row + 1]; ++k) {
-      float* xs = x + static_cast<std::int64_t>(blk.runs[k].col) * 3;
-      const int n = blk.runs[k].len;
-      for (int i = 0; i < n; i += 8) {
-        const int nv = std::min(8, n - i), ne = 3 * nv;
-        const __m256 vv = nv == 8 ? _mm256_loadu_ps(v + i) : _mm256_maskload_ps(v + i, first_lanes(nv));
-        for (int q = 0; q < 3 && 8 * q < ne; ++q) {
-          float* xe = xs + 3 * i + 8 * q;
-          if (ne - 8 * q >= 8) {
-            _mm256_storeu_ps(xe, _mm256_fmadd_ps(widen3(vv, q), yq[q], _mm256_loadu_ps(xe)));
-          } else {
-            const __m256i m = first_lanes(ne - 8 * q);
-            _mm256_maskstore_ps(xe, m, _mm256_fmadd_ps(widen3(vv, q), yq[q], _mm256_maskload_ps(xe, m)));
-          }
-        }
+  // x[(start + i) C + c] += v_i y_c, whole vectors: the window's zeros add nothing.
+  template <int C>
+  static void row_adjoint_avx2(const Block& blk, std::int64_t k0, std::int64_t k1, const float* yr, float* x) {
+    const float* v = blk.val.data();
+    const std::int32_t* starts = blk.starts.data();
+    if constexpr (C == 1) {
+      const __m256 y = _mm256_set1_ps(yr[0]);
+      for (std::int64_t k = k0; k < k1; ++k) {
+        float* xs = x + starts[k];
+        _mm256_storeu_ps(xs, _mm256_fmadd_ps(_mm256_loadu_ps(v + k * kWindow), y, _mm256_loadu_ps(xs)));
       }
-      v += n;
+    } else {
+      const __m256i i0 = widen3_index(0), i1 = widen3_index(1), i2 = widen3_index(2);
+      const __m256 y0 = _mm256_setr_ps(yr[0], yr[1], yr[2], yr[0], yr[1], yr[2], yr[0], yr[1]);
+      const __m256 y1 = _mm256_setr_ps(yr[2], yr[0], yr[1], yr[2], yr[0], yr[1], yr[2], yr[0]);
+      const __m256 y2 = _mm256_setr_ps(yr[1], yr[2], yr[0], yr[1], yr[2], yr[0], yr[1], yr[2]);
+      for (std::int64_t k = k0; k < k1; ++k) {
+        const __m256 vv = _mm256_loadu_ps(v + k * kWindow);
+        float* xs = x + static_cast<std::int64_t>(starts[k]) * 3;
+        _mm256_storeu_ps(xs, _mm256_fmadd_ps(_mm256_permutevar8x32_ps(vv, i0), y0, _mm256_loadu_ps(xs)));
+        _mm256_storeu_ps(xs + 8, _mm256_fmadd_ps(_mm256_permutevar8x32_ps(vv, i1), y1, _mm256_loadu_ps(xs + 8)));
+        _mm256_storeu_ps(xs + 16, _mm256_fmadd_ps(_mm256_permutevar8x32_ps(vv, i2), y2, _mm256_loadu_ps(xs + 16)));
+      }
     }
   }
 #endif
-
-  struct Block {
-    std::vector<std::int64_t> run_ptr;  // per row, into runs
-    std::vector<std::int64_t> val_ptr;  // per row, into val
-    std::vector<Run> runs;
-    std::vector<float> val;
-  };
-
-  std::int64_t num_blocks() const { return (rows() + kBlockRows - 1) / kBlockRows; }
 
   void precompute() {
     const std::int64_t nb = num_blocks();
@@ -535,21 +536,23 @@ class ExactModel final : public ForwardModel {
 #pragma omp parallel if (nb > 16)
     {
       RowScratch sc;
+      std::vector<Run> runs;
+      std::vector<float> run_vals;
 #pragma omp for schedule(dynamic)
       for (std::int64_t b = 0; b < nb; ++b) {
         Block& blk = blocks_[b];
         const std::int64_t r0 = b * kBlockRows, r1 = std::min(rows(), r0 + kBlockRows);
-        blk.run_ptr.reserve(static_cast<size_t>(r1 - r0 + 1));
-        blk.val_ptr.reserve(static_cast<size_t>(r1 - r0 + 1));
-        blk.run_ptr.push_back(0);
-        blk.val_ptr.push_back(0);
+        blk.window_ptr.reserve(static_cast<size_t>(r1 - r0 + 1));
+        blk.window_ptr.push_back(0);
         for (std::int64_t r = r0; r < r1; ++r) {
           const int view = static_cast<int>(r / rows_per_view());
-          merged_row(setup_, layer_offsets_, maps_[view], kept_rows_[r % rows_per_view()], sc, blk.runs, blk.val);
-          blk.run_ptr.push_back(static_cast<std::int64_t>(blk.runs.size()));
-          blk.val_ptr.push_back(static_cast<std::int64_t>(blk.val.size()));
+          runs.clear();
+          run_vals.clear();
+          merged_row(setup_, layer_offsets_, maps_[view], kept_rows_[r % rows_per_view()], sc, runs, run_vals);
+          append_windows(runs, run_vals, cols(), blk.starts, blk.val);
+          blk.window_ptr.push_back(static_cast<std::int64_t>(blk.starts.size()));
         }
-        blk.runs.shrink_to_fit();
+        blk.starts.shrink_to_fit();
         blk.val.shrink_to_fit();
       }
     }

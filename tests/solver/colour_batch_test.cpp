@@ -112,10 +112,10 @@ TEST(ColourBatchTest, FastProductsMatchPerChannelWithFilter2DKernelsAndThreeLaye
 TEST(ColourBatchTest, ExactProductsMatchPerChannelPrecomputedAndMatrixFree) {
   ModelSetup s = setup_of(optics::LayerStack::with_depths({1.6, 0.4}, kRetina), kRetina, optics::ViewerModel::paper_eye(),
                           {0.4, 1.0, 1.6}, 3, false);
-  expect_batched_matches_single(ModelKind::kExact, s, "exact, all rows", "exact (merged sparse rows, runs)");
+  expect_batched_matches_single(ModelKind::kExact, s, "exact, all rows", "exact (merged sparse rows, windows)");
   ModelSetup step = setup_of(optics::LayerStack::with_depths({1.0, 0.4}, {140, 70, 38, 19}), {240, 120, 38, 19},
                              optics::ViewerModel::paper_eye(), {0.4, 1.0}, 5, true);
-  expect_batched_matches_single(ModelKind::kExact, step, "exact, step weights", "exact (merged sparse rows, runs)");
+  expect_batched_matches_single(ModelKind::kExact, step, "exact, step weights", "exact (merged sparse rows, windows)");
   s.precompute_budget_bytes = 0;
   expect_batched_matches_single(ModelKind::kExact, s, "exact, matrix-free", "exact (matrix-free)");
 }

@@ -112,6 +112,24 @@ TEST(ForwardModelTest, PrecomputedAndMatrixFreeExactAgree) {
   (*pa)->apply(x.data(), ya.data());
   (*pb)->apply(x.data(), yb.data());
   for (size_t i = 0; i < ya.size(); ++i) ASSERT_NEAR(ya[i], yb[i], 1e-5f) << i;
+
+  // The adjoint, and both products over three interleaved channels (the precomputed rows' own
+  // kernels). The last layer pixels are seen, so the windows that end at the last column (moved
+  // back to stay inside x) are among those compared.
+  std::vector<float> xa(x.size()), xb(x.size());
+  (*pa)->adjoint(ya.data(), xa.data());
+  (*pb)->adjoint(ya.data(), xb.data());
+  for (size_t i = 0; i < xa.size(); ++i) ASSERT_NEAR(xa[i], xb[i], 1e-4f) << i;
+  EXPECT_GT(xb.back(), 0.f) << "the last column must be seen";
+  const int C = 3;
+  std::vector<float> x3(x.size() * C), y3a(ya.size() * C), y3b(ya.size() * C), g3a(x3.size()), g3b(x3.size());
+  for (size_t i = 0; i < x3.size(); ++i) x3[i] = x[i / C] * (1.f + 0.25f * static_cast<float>(i % C));
+  (*pa)->apply_channels(x3.data(), y3a.data(), C);
+  (*pb)->apply_channels(x3.data(), y3b.data(), C);
+  for (size_t i = 0; i < y3a.size(); ++i) ASSERT_NEAR(y3a[i], y3b[i], 1e-5f) << i;
+  (*pa)->adjoint_channels(y3a.data(), g3a.data(), C);
+  (*pb)->adjoint_channels(y3a.data(), g3b.data(), C);
+  for (size_t i = 0; i < g3a.size(); ++i) ASSERT_NEAR(g3a[i], g3b[i], 1e-4f) << i;
 }
 
 TEST(ForwardModelTest, RowsOfAConstantLayerSumToTheLayerCountInside) {
