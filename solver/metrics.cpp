@@ -105,13 +105,15 @@ Result<MetricsReport> evaluate_layers(const std::vector<cv::Mat>& layers, const 
     if (l.channels() == 1 && channels == 3) cv::merge(std::vector<cv::Mat>{l, l, l}, m);
     lay.push_back(m);
   }
-  const auto fov = detail::rig_fov(spec.stack);
+  // The scene's planes are split once for every view's target (render_retina below checks the eye
+  // state that the target's view is built from).
+  const detail::PreparedScene prepared = detail::prepare_scene(scene, detail::rig_fov(spec.stack), channels);
   double worst = 1e300, mean = 0, worst_c = 1e300, mean_c = 0;
   for (const auto& g : spec.gazes) {
     ImageErrors acc;
     for (double f : rep.focal_depths_d) {
       FRO_ASSIGN_OR_RETURN(cv::Mat perceived, render_retina(lay, spec.stack, spec.eye, g, f, spec.retina, pupil_samples));
-      FRO_ASSIGN_OR_RETURN(cv::Mat target, render_target(scene, fov, spec.eye, g, f, spec.retina, pupil_samples));
+      const cv::Mat target = detail::render_target_image(prepared, eye_view(spec.eye, g, f, pupil_samples), spec.retina);
       FRO_ASSIGN_OR_RETURN(ImageErrors e, compare_retinal(perceived, target, spec.retina, spec.weight_params));
       acc.mse += e.mse;
       acc.acuity_mse += e.acuity_mse;

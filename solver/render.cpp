@@ -12,19 +12,9 @@ namespace fro::solver {
 
 namespace detail {
 
-namespace {
-struct PreparedPlane {
-  optics::ImageSampling sampling;
-  double depth_d;
-  std::vector<std::vector<float>> color;  // planar channels
-  std::vector<float> alpha;               // empty: opaque inside the extent
-};
-}  // namespace
-
-void render_scene_pixels(const Scene& scene, std::pair<double, double> default_fov, const View& view,
-                         const optics::ImageSampling& retina, const std::vector<std::int32_t>& pixels, int channels,
-                         float* out) {
-  std::vector<PreparedPlane> planes;
+PreparedScene prepare_scene(const Scene& scene, std::pair<double, double> default_fov, int channels) {
+  PreparedScene out;
+  out.channels = channels;
   std::vector<size_t> order(scene.planes.size());
   std::iota(order.begin(), order.end(), 0);
   // Front to back: the nearest plane (largest diopter value) first; equal depths keep file order.
@@ -52,8 +42,38 @@ void render_scene_pixels(const Scene& scene, std::pair<double, double> default_f
       cv::Mat a = p.alpha.isContinuous() ? p.alpha : p.alpha.clone();
       pp.alpha.assign(a.ptr<float>(), a.ptr<float>() + a.total());
     }
-    planes.push_back(std::move(pp));
+    out.planes.push_back(std::move(pp));
   }
+  return out;
+}
+
+void render_scene_pixels(const Scene& scene, std::pair<double, double> default_fov, const View& view,
+                         const optics::ImageSampling& retina, const std::vector<std::int32_t>& pixels, int channels,
+                         float* out) {
+  render_scene_pixels(prepare_scene(scene, default_fov, channels), view, retina, pixels, out);
+}
+
+namespace {
+cv::Mat planar_to_image(const std::vector<float>& planar, const optics::ImageSampling& retina, int channels) {
+  cv::Mat img(retina.height, retina.width, CV_MAKETYPE(CV_32F, channels));
+  const size_t n = static_cast<size_t>(retina.pixel_count());
+  for (size_t i = 0; i < n; ++i)
+    for (int c = 0; c < channels; ++c) img.ptr<float>()[i * channels + c] = planar[c * n + i];
+  return img;
+}
+}  // namespace
+
+cv::Mat render_target_image(const PreparedScene& scene, const View& view, const optics::ImageSampling& retina) {
+  const auto pixels = all_pixels(retina);
+  std::vector<float> planar(pixels.size() * static_cast<size_t>(scene.channels));
+  render_scene_pixels(scene, view, retina, pixels, planar.data());
+  return planar_to_image(planar, retina, scene.channels);
+}
+
+void render_scene_pixels(const PreparedScene& scene, const View& view, const optics::ImageSampling& retina,
+                         const std::vector<std::int32_t>& pixels, float* out) {
+  const std::vector<PreparedPlane>& planes = scene.planes;
+  const int channels = scene.channels;
   // The target sees the scene, not the layers: no per-layer count applies, so it takes the view's
   // finest sampling (scene_samples: its largest per-layer count), the best estimate of the pupil's
   // mean the view takes anywhere.
@@ -143,15 +163,6 @@ void unpack_channel(const float* x, int channel, const optics::LayerStack& stack
 
 }  // namespace detail
 
-namespace {
-cv::Mat planar_to_image(const std::vector<float>& planar, const optics::ImageSampling& retina, int channels) {
-  cv::Mat img(retina.height, retina.width, CV_MAKETYPE(CV_32F, channels));
-  const size_t n = static_cast<size_t>(retina.pixel_count());
-  for (size_t i = 0; i < n; ++i)
-    for (int c = 0; c < channels; ++c) img.ptr<float>()[i * channels + c] = planar[c * n + i];
-  return img;
-}
-}  // namespace
 
 Result<cv::Mat> render_retina(const std::vector<cv::Mat>& layers, const optics::LayerStack& stack,
                               const optics::ViewerModel& eye, const optics::Gaze& gaze, double focus_d,
@@ -176,7 +187,7 @@ Result<cv::Mat> render_retina(const std::vector<cv::Mat>& layers, const optics::
     detail::pack_channel(layers, c, stack, x.data());
     model->apply(x.data(), planar.data() + static_cast<size_t>(c) * model->rows());
   }
-  return planar_to_image(planar, retina, channels);
+  return detail::planar_to_image(planar, retina, channels);
 }
 
 Result<cv::Mat> render_target_view(const Scene& scene, std::pair<double, double> default_fov_deg, const View& view,
@@ -184,11 +195,7 @@ Result<cv::Mat> render_target_view(const Scene& scene, std::pair<double, double>
   FRO_RETURN_IF_ERROR(validate(scene));
   FRO_RETURN_IF_ERROR(optics::validate(retina, "retina"));
   if (retina.pixel_count() > (std::int64_t{1} << 28)) return ResourceExhausted("render_target: retina over 2^28 pixels");
-  const int channels = scene.channels();
-  const auto pixels = detail::all_pixels(retina);
-  std::vector<float> planar(pixels.size() * channels);
-  detail::render_scene_pixels(scene, default_fov_deg, view, retina, pixels, channels, planar.data());
-  return planar_to_image(planar, retina, channels);
+  return detail::render_target_image(detail::prepare_scene(scene, default_fov_deg, scene.channels()), view, retina);
 }
 
 Result<cv::Mat> render_target(const Scene& scene, std::pair<double, double> default_fov_deg,

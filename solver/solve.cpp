@@ -923,10 +923,10 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   } else {
     own_targets.resize(static_cast<size_t>(rows) * channels);
     std::vector<float>& targets = own_targets;
-    const auto fov = detail::rig_fov(spec.stack);
+    const detail::PreparedScene prepared = detail::prepare_scene(scene, detail::rig_fov(spec.stack), channels);
     std::vector<float> planar(static_cast<size_t>(R) * channels);
     for (int v = 0; v < P.num_views(); ++v) {
-      detail::render_scene_pixels(scene, fov, P.setup().views[v], spec.retina, P.kept_rows(v), channels, planar.data());
+      detail::render_scene_pixels(prepared, P.setup().views[v], spec.retina, P.kept_rows(v), planar.data());
       for (int c = 0; c < channels; ++c)
         std::copy(planar.begin() + c * R, planar.begin() + (c + 1) * R, targets.begin() + c * rows + v * R);
     }

@@ -15,8 +15,29 @@
 
 namespace fro::solver::detail {
 
-// Renders `scene` for `view` at the given retinal pixels: out[c * pixels.size() + i] for channel c
-// in [0, channels). channels 1 takes the mean of the colour channels (only used for grey scenes).
+// A scene's planes front to back (the nearest first; equal depths keep file order), each split into
+// `channels` planar channels: prepared once for the renders of many views (splitting and copying
+// every plane for each view had cost as much as a fifth of the offline case's target render).
+struct PreparedPlane {
+  optics::ImageSampling sampling;
+  double depth_d = 0;
+  std::vector<std::vector<float>> color;  // planar channels
+  std::vector<float> alpha;               // empty: opaque inside the extent
+};
+struct PreparedScene {
+  std::vector<PreparedPlane> planes;
+  int channels = 1;
+};
+// channels 1 takes the mean of a colour scene's channels (only used for grey scenes).
+PreparedScene prepare_scene(const Scene& scene, std::pair<double, double> default_fov, int channels);
+
+// Renders the scene for `view` at the given retinal pixels: out[c * pixels.size() + i] for channel
+// c in [0, channels).
+void render_scene_pixels(const PreparedScene& scene, const View& view, const optics::ImageSampling& retina,
+                         const std::vector<std::int32_t>& pixels, float* out);
+// The whole retinal image of a prepared scene for `view` (CV_32FC1 or CV_32FC3), as render_target.
+cv::Mat render_target_image(const PreparedScene& scene, const View& view, const optics::ImageSampling& retina);
+// The same pixels, preparing the scene for this one view.
 void render_scene_pixels(const Scene& scene, std::pair<double, double> default_fov, const View& view,
                          const optics::ImageSampling& retina, const std::vector<std::int32_t>& pixels, int channels,
                          float* out);

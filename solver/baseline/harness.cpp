@@ -146,7 +146,7 @@ std::vector<float> render_baseline_targets(const Scene& scene, const ProblemSpec
                                            const AssembledProjection<float>& p, int channels) {
   const std::int64_t rows = static_cast<std::int64_t>(p.rows.size());
   std::vector<float> out(static_cast<size_t>(rows) * channels);
-  const auto fov = detail::rig_fov(spec.stack);
+  const detail::PreparedScene prepared = detail::prepare_scene(scene, detail::rig_fov(spec.stack), channels);
   std::int64_t r0 = 0;
   while (r0 < rows) {
     const int view = p.rows[static_cast<size_t>(r0)].view;
@@ -155,7 +155,7 @@ std::vector<float> render_baseline_targets(const Scene& scene, const ProblemSpec
     while (r1 < rows && p.rows[static_cast<size_t>(r1)].view == view) pixels.push_back(p.rows[static_cast<size_t>(r1++)].pixel);
     const View v = eye_view(bspec.viewer, view_gaze(bspec, view), view_focus_d(bspec, view), bspec.pupil_samples_per_side);
     std::vector<float> planar(pixels.size() * static_cast<size_t>(channels));
-    detail::render_scene_pixels(scene, fov, v, bspec.retina, pixels, channels, planar.data());
+    detail::render_scene_pixels(prepared, v, bspec.retina, pixels, planar.data());
     for (int c = 0; c < channels; ++c)
       std::copy(planar.begin() + static_cast<std::ptrdiff_t>(c * pixels.size()),
                 planar.begin() + static_cast<std::ptrdiff_t>((c + 1) * pixels.size()), out.begin() + c * rows + r0);
