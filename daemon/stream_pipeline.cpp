@@ -203,8 +203,7 @@ void StreamPipeline::run_solve() {
     previous->index = frame->index;
     previous->layers.clear();
     for (const auto& l : frame->layers) previous->layers.push_back(l.clone());
-    previous->scene = frame->scene;  // shared, immutable: the solve stage may compare the next scene with it
-    previous->targets = frame->targets;
+    previous->targets = frame->targets;  // shared, immutable: the solve stage may compare the next frame's with it
     previous->residual = frame->residual;
     if (!to_align_.try_push(std::move(*frame))) {
       std::lock_guard lock(stats_mutex_);

@@ -46,7 +46,7 @@ struct StreamFrame {
 struct StreamStages {
   std::function<Status(StreamFrame&)> source;   // fills scene (and scene_time_s)
   std::function<Status(StreamFrame&)> targets;  // fills targets
-  // Fills layers, residual, iterations; `previous` is the last solved frame (its layers, scene and
+  // Fills layers, residual, iterations; `previous` is the last solved frame (its layers and
   // targets: for a warm start), or null.
   std::function<Status(StreamFrame&, const StreamFrame* previous)> solve;
   std::function<Status(StreamFrame&)> align;    // fills encoded

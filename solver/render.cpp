@@ -163,7 +163,6 @@ void unpack_channel(const float* x, int channel, const optics::LayerStack& stack
 
 }  // namespace detail
 
-
 Result<cv::Mat> render_retina(const std::vector<cv::Mat>& layers, const optics::LayerStack& stack,
                               const optics::ViewerModel& eye, const optics::Gaze& gaze, double focus_d,
                               const optics::ImageSampling& retina, int pupil_samples) {
