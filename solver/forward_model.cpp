@@ -176,9 +176,9 @@ struct RowScratch {
   std::vector<std::pair<std::int32_t, float>> loose;
 };
 
-// A run of consecutive layer pixels in one row of the matrix: columns col .. col + len - 1, whose
-// values lie consecutively in the block's value array. Footprints are small 2D patches, so a row is a
-// few short runs: one index per run instead of one per value, and contiguous loads.
+// A run of consecutive layer pixels in one row of the matrix: columns col .. col + len - 1, its values
+// consecutive in merged_row's value array. Footprints are small 2D patches, so a row is a few short
+// runs; the precomputed rows store each run as one or more windows (append_windows below).
 struct Run {
   std::int32_t col;
   std::int32_t len;

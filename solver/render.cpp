@@ -47,12 +47,6 @@ PreparedScene prepare_scene(const Scene& scene, std::pair<double, double> defaul
   return out;
 }
 
-void render_scene_pixels(const Scene& scene, std::pair<double, double> default_fov, const View& view,
-                         const optics::ImageSampling& retina, const std::vector<std::int32_t>& pixels, int channels,
-                         float* out) {
-  render_scene_pixels(prepare_scene(scene, default_fov, channels), view, retina, pixels, out);
-}
-
 namespace {
 cv::Mat planar_to_image(const std::vector<float>& planar, const optics::ImageSampling& retina, int channels) {
   cv::Mat img(retina.height, retina.width, CV_MAKETYPE(CV_32F, channels));

@@ -17,7 +17,7 @@ namespace fro::solver::detail {
 
 // A scene's planes front to back (the nearest first; equal depths keep file order), each split into
 // `channels` planar channels: prepared once for the renders of many views (splitting and copying
-// every plane for each view had cost as much as a fifth of the offline case's target render).
+// every plane for each view had cost half of the offline case's target render).
 struct PreparedPlane {
   optics::ImageSampling sampling;
   double depth_d = 0;
@@ -37,10 +37,6 @@ void render_scene_pixels(const PreparedScene& scene, const View& view, const opt
                          const std::vector<std::int32_t>& pixels, float* out);
 // The whole retinal image of a prepared scene for `view` (CV_32FC1 or CV_32FC3), as render_target.
 cv::Mat render_target_image(const PreparedScene& scene, const View& view, const optics::ImageSampling& retina);
-// The same pixels, preparing the scene for this one view.
-void render_scene_pixels(const Scene& scene, std::pair<double, double> default_fov, const View& view,
-                         const optics::ImageSampling& retina, const std::vector<std::int32_t>& pixels, int channels,
-                         float* out);
 
 // The same targets for every view at once, with the fast model's structure instead of traced rays:
 // each scene plane, front to back, is blurred per focus and warped per gaze along the chief ray

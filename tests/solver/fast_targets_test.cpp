@@ -29,8 +29,9 @@ std::vector<float> traced(const Scene& scene, const ProblemSpec& spec, const std
   const auto pixels = detail::all_pixels(spec.retina);
   const size_t R = pixels.size(), rows = R * views.size();
   std::vector<float> out(rows * channels), planar(R * channels);
+  const detail::PreparedScene prepared = detail::prepare_scene(scene, detail::rig_fov(spec.stack), channels);
   for (size_t v = 0; v < views.size(); ++v) {
-    detail::render_scene_pixels(scene, detail::rig_fov(spec.stack), views[v], spec.retina, pixels, channels, planar.data());
+    detail::render_scene_pixels(prepared, views[v], spec.retina, pixels, planar.data());
     for (int c = 0; c < channels; ++c)
       std::copy(planar.begin() + c * R, planar.begin() + (c + 1) * R, out.begin() + c * rows + v * R);
   }

@@ -200,8 +200,9 @@ TEST(PerLayerSamples, ExactTargetsUseTheLargestPerLayerSampling) {
   mixed.samples = {{0.0, 0.0}};  // not what the targets take
   const std::vector<std::int32_t> pixels{0, 100, 16 * 64 + 32, 2047};
   std::vector<float> a(pixels.size()), b(pixels.size());
-  detail::render_scene_pixels(scene, detail::rig_fov(spec.stack), fine, spec.retina, pixels, 1, a.data());
-  detail::render_scene_pixels(scene, detail::rig_fov(spec.stack), mixed, spec.retina, pixels, 1, b.data());
+  const detail::PreparedScene prepared = detail::prepare_scene(scene, detail::rig_fov(spec.stack), 1);
+  detail::render_scene_pixels(prepared, fine, spec.retina, pixels, a.data());
+  detail::render_scene_pixels(prepared, mixed, spec.retina, pixels, b.data());
   EXPECT_EQ(a, b);
 }
 
