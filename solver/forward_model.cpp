@@ -111,6 +111,35 @@ void ForwardModel::adjoint_channels(const float* y, float* x, int C) const {
   }
 }
 
+std::int64_t ProblemBlock::row_count() const {
+  std::int64_t n = 0;
+  for (const IndexRange& r : rows) n += r.end - r.begin;
+  return n;
+}
+std::int64_t ProblemBlock::column_count() const {
+  std::int64_t n = 0;
+  for (const IndexRange& r : columns) n += r.end - r.begin;
+  return n;
+}
+
+Result<std::unique_ptr<ProblemBlock>> ForwardModel::make_block(const std::vector<IndexRange>& /*changed_rows*/) const {
+  return Unsupported(name() + ": no block products (the footprints of its rows are not bounded here)");
+}
+
+// The generic block products: the whole products, kept where the block says. Correct for any model
+// whose make_block is; a model that makes blocks overrides these to skip the rest.
+void ForwardModel::apply_block(const ProblemBlock& block, const float* x, float* y, int C) const {
+  std::vector<float> full(static_cast<size_t>(rows() * C));
+  apply_channels(x, full.data(), C);
+  for (const IndexRange& r : block.rows) std::copy(full.begin() + r.begin * C, full.begin() + r.end * C, y + r.begin * C);
+}
+
+void ForwardModel::adjoint_block(const ProblemBlock& block, const float* y, float* x, int C) const {
+  std::vector<float> masked(static_cast<size_t>(rows() * C), 0.f);
+  for (const IndexRange& r : block.rows) std::copy(y + r.begin * C, y + r.end * C, masked.begin() + r.begin * C);
+  adjoint_channels(masked.data(), x, C);
+}
+
 std::vector<float> ForwardModel::row_sums() const {
   std::vector<float> ones(static_cast<size_t>(cols()), 1.f), out(static_cast<size_t>(rows()));
   apply(ones.data(), out.data());
@@ -702,112 +731,339 @@ class FastModel final : public ForwardModel {
 
  private:
   // apply/adjoint over C interleaved channels (C = 1: the single-channel products).
-  void apply_impl(const float* x, float* y, int C) const {
+  void apply_impl(const float* x, float* y, int C) const { apply_over(x, y, C, nullptr); }
+  void adjoint_impl(const float* y, float* x, int C) const { adjoint_over(y, x, C, nullptr); }
+
+  struct FastBlock;  // below, with the other work types
+  struct Scratch;
+
+ public:
+  Result<std::unique_ptr<ProblemBlock>> make_block(const std::vector<IndexRange>& changed) const override {
+    for (const FastKernel& k : kernels_)
+      if (!k.direct)
+        return Unsupported("fast model: a focus kernel of " + std::to_string(k.taps.size()) +
+                           " weights goes through cv::filter2D over the whole layer; no block products");
     const std::int64_t L = num_layers(), R = rows_per_view();
+    const size_t F = families_.size(), G = group_views_.size();
+    std::int64_t last = 0;
+    for (const IndexRange& c : changed) {
+      if (c.begin < last || c.end < c.begin || c.end > rows())
+        return InvalidArgument("make_block: changed rows must be ascending, disjoint ranges inside [0, " + std::to_string(rows()) +
+                               "); got [" + std::to_string(c.begin) + ", " + std::to_string(c.end) + ")");
+      last = c.end;
+    }
+    std::vector<int> family_of(static_cast<size_t>(num_views()));
+    for (size_t f = 0; f < F; ++f)
+      for (int v : families_[f]) family_of[static_cast<size_t>(v)] = static_cast<int>(f);
+    // How far a kernel reaches from its centre, per layer (over every focus group).
+    std::vector<int> reach(static_cast<size_t>(L), 0);
+    for (size_t t = 0; t < G * static_cast<size_t>(L); ++t)
+      for (const KernelTap& kt : kernels_[t].taps)
+        reach[t % L] = std::max({reach[t % L], std::abs(kt.dr), std::abs(kt.dc)});
+    auto tap_box = [&](size_t j, std::int32_t index, auto&& visit) {
+      const LayerGeometry& lg = layers_[j];
+      if (index == lg.zero_index) return;
+      const int row = index / lg.width, col = index % lg.width;
+      const int row2 = row + (lg.step_y ? 1 : 0), col2 = col + (lg.step_x ? 1 : 0);
+      visit(row, col), visit(row, col2), visit(row2, col), visit(row2, col2);
+    };
+    // 1. The columns: every layer pixel a changed row sees (its bilinear pixels, grown by the reach).
+    std::vector<cv::Mat> columns(static_cast<size_t>(L)), seers(static_cast<size_t>(L));
+    for (std::int64_t j = 0; j < L; ++j) columns[j] = cv::Mat::zeros(layers_[j].height, layers_[j].width, CV_8UC1);
+    for (const IndexRange& c : changed)
+      for (std::int64_t g = c.begin; g < c.end; ++g) {
+        const std::int64_t v = g / R, r = g % R;
+        const size_t f = static_cast<size_t>(family_of[static_cast<size_t>(v)]);
+        for (std::int64_t j = 0; j < L; ++j)
+          tap_box(static_cast<size_t>(j), tap_index_[(f * L + j) * R + r], [&](int row, int col) { columns[j].at<std::uint8_t>(row, col) = 1; });
+      }
+    for (std::int64_t j = 0; j < L; ++j) {
+      const int k = 2 * reach[j] + 1;
+      const cv::Mat box = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k));
+      cv::dilate(columns[j], columns[j], box);
+      // A row sees a column when one of its bilinear pixels lies within the reach of it.
+      cv::dilate(columns[j], seers[j], box);
+    }
+    // 2. The rows: per family, every row one of whose bilinear pixels is a seer on some layer.
+    auto blk = std::make_unique<FastBlock>();
+    blk->family_rows.resize(F);
+#pragma omp parallel for schedule(dynamic) if (R * static_cast<std::int64_t>(F) > 32768)
+    for (std::int64_t f = 0; f < static_cast<std::int64_t>(F); ++f) {
+      std::vector<IndexRange>& runs = blk->family_rows[static_cast<size_t>(f)];
+      for (std::int64_t r = 0; r < R; ++r) {
+        bool sees = false;
+        for (std::int64_t j = 0; j < L && !sees; ++j)
+          tap_box(static_cast<size_t>(j), tap_index_[(f * L + j) * R + r], [&](int row, int col) { sees = sees || seers[j].at<std::uint8_t>(row, col); });
+        if (!sees) continue;
+        if (!runs.empty() && runs.back().end == r) ++runs.back().end;
+        else runs.push_back({r, r + 1});
+      }
+    }
+    // 3. What the rows' warps read, per (group, layer): the families' taps, into the groups of their views.
+    blk->read.assign(G * L, {});
+    for (size_t t = 0; t < G * L; ++t) blk->read[t].assign(static_cast<size_t>(layers_[t % L].height), RowSpan{});
+    auto widen = [](RowSpan& s, int lo, int hi) {
+      if (s.lo > s.hi) s.lo = lo, s.hi = hi;
+      else s.lo = std::min(s.lo, lo), s.hi = std::max(s.hi, hi);
+    };
+    for (size_t f = 0; f < F; ++f)
+      for (std::int64_t j = 0; j < L; ++j) {
+        std::vector<RowSpan> fam(static_cast<size_t>(layers_[j].height));
+        for (const IndexRange& run : blk->family_rows[f])
+          for (std::int64_t r = run.begin; r < run.end; ++r)
+            tap_box(static_cast<size_t>(j), tap_index_[(f * L + j) * R + r], [&](int row, int col) { widen(fam[static_cast<size_t>(row)], col, col); });
+        for (int v : families_[f]) {
+          std::vector<RowSpan>& sp = blk->read[static_cast<size_t>(view_group_[v] * L + j)];
+          for (size_t row = 0; row < fam.size(); ++row)
+            if (fam[row].lo <= fam[row].hi) widen(sp[row], fam[row].lo, fam[row].hi);
+        }
+      }
+    // 4. The splat images' cleared region (the reads of every group) and the correlation's output
+    // (grown by the reach), per layer.
+    blk->cleared.resize(static_cast<size_t>(L));
+    blk->out.resize(static_cast<size_t>(L));
+    for (std::int64_t j = 0; j < L; ++j) {
+      const LayerGeometry& lg = layers_[j];
+      std::vector<RowSpan> reads(static_cast<size_t>(lg.height));
+      for (size_t g = 0; g < G; ++g)
+        for (int row = 0; row < lg.height; ++row) {
+          const RowSpan s = blk->read[g * L + j][static_cast<size_t>(row)];
+          if (s.lo <= s.hi) widen(reads[static_cast<size_t>(row)], s.lo, s.hi);
+        }
+      auto grown = [&](int by) {
+        std::vector<RowSpan> out(static_cast<size_t>(lg.height));
+        for (int row = 0; row < lg.height; ++row) {
+          const RowSpan s = reads[static_cast<size_t>(row)];
+          if (s.lo > s.hi) continue;
+          for (int rr = std::max(0, row - by); rr <= std::min(lg.height - 1, row + by); ++rr)
+            widen(out[static_cast<size_t>(rr)], std::max(0, s.lo - by), std::min(lg.width - 1, s.hi + by));
+        }
+        return out;
+      };
+      blk->out[j] = grown(reach[j]);
+      blk->cleared[j] = grown(0);
+      for (int row = 0; row < lg.height; ++row)
+        if (blk->out[j][static_cast<size_t>(row)].lo <= blk->out[j][static_cast<size_t>(row)].hi)
+          blk->out_items.push_back({static_cast<int>(j), row});
+    }
+    for (size_t t = 0; t < G * L; ++t)
+      for (int row = 0; row < layers_[t % L].height; ++row)
+        if (blk->read[t][static_cast<size_t>(row)].lo <= blk->read[t][static_cast<size_t>(row)].hi)
+          blk->blur_items.push_back({static_cast<int>(t), row});
+    for (size_t f = 0; f < F; ++f)
+      for (const IndexRange& run : blk->family_rows[f])
+        for (std::int64_t r0 = run.begin; r0 < run.end; r0 += kWarpBlock)
+          blk->warp_items.push_back({static_cast<int>(f), r0, std::min(run.end, r0 + kWarpBlock)});
+    // 5. What the block says of itself: its rows of y, view after view, and its columns of x.
+    for (int v = 0; v < num_views(); ++v)
+      for (const IndexRange& run : blk->family_rows[static_cast<size_t>(family_of[static_cast<size_t>(v)])])
+        blk->rows.push_back({view_offset(v) + run.begin, view_offset(v) + run.end});
+    blk->kept_rows_total = blk->row_count();
+    for (std::int64_t j = 0; j < L; ++j)
+      for (int row = 0; row < layers_[j].height; ++row) {
+        const std::uint8_t* m = columns[j].ptr<std::uint8_t>(row);
+        const std::int64_t base = layer_offset(static_cast<int>(j)) + static_cast<std::int64_t>(row) * layers_[j].width;
+        for (int c = 0; c < layers_[j].width; ++c) {
+          if (!m[c]) continue;
+          if (!blk->columns.empty() && blk->columns.back().end == base + c) ++blk->columns.back().end;
+          else blk->columns.push_back({base + c, base + c + 1});
+        }
+      }
+    return std::unique_ptr<ProblemBlock>(std::move(blk));
+  }
+  void apply_block(const ProblemBlock& block, const float* x, float* y, int C) const override {
+    const auto* b = dynamic_cast<const FastBlock*>(&block);
+    if (!b || C > kMaxBatchChannels) return ForwardModel::apply_block(block, x, y, C);
+    apply_over(x, y, C, b);
+  }
+  void adjoint_block(const ProblemBlock& block, const float* y, float* x, int C) const override {
+    const auto* b = dynamic_cast<const FastBlock*>(&block);
+    if (!b || C > kMaxBatchChannels) return ForwardModel::adjoint_block(block, y, x, C);
+    adjoint_over(y, x, C, b);
+  }
+
+ private:
+  // The products over the whole problem (blk null) or a block of it.
+  void apply_over(const float* x, float* y, int C, const FastBlock* blk) const {
+    const std::int64_t L = num_layers();
     ScratchLease lease(*this, C);
     Scratch& sc = lease.get();
-    const std::int64_t items = static_cast<std::int64_t>(apply_items_.size());
-    const std::int64_t blocks = (R + kWarpBlock - 1) / kWarpBlock;
-    const std::int64_t warp_items = static_cast<std::int64_t>(families_.size()) * blocks;
-#pragma omp parallel if (rows() > 32768)
+    const std::vector<WorkItem>& blur_items = blk ? blk->blur_items : apply_items_;
+    const std::vector<std::vector<RowSpan>>& spans = blk ? blk->read : touched_;
+    const std::vector<WarpItem>& warps = blk ? blk->warp_items : warp_items_;
+    const std::int64_t items = static_cast<std::int64_t>(blur_items.size());
+    const std::int64_t warp_items = static_cast<std::int64_t>(warps.size());
+#pragma omp parallel if ((blk ? blk->kept_rows_total : rows()) > 32768)
     {
       // 1. The blurred layers, only where the warps read them.
 #pragma omp for schedule(dynamic, 4)
       for (std::int64_t i = 0; i < items; ++i) {
-        const WorkItem& w = apply_items_[static_cast<size_t>(i)];
+        const WorkItem& w = blur_items[static_cast<size_t>(i)];
         const size_t j = static_cast<size_t>(w.target) % static_cast<size_t>(L);
         const float* src = x + layer_offset(static_cast<int>(j)) * C;
         float* out = sc.blurred[static_cast<size_t>(w.target)].data();
         if (w.row < 0) blur_whole(src, out, layers_[j], kernels_[static_cast<size_t>(w.target)], false, C);
         else correlate_span(src, layers_[j], kernels_[static_cast<size_t>(w.target)].taps, w.row,
-                            touched_[static_cast<size_t>(w.target)][static_cast<size_t>(w.row)],
+                            spans[static_cast<size_t>(w.target)][static_cast<size_t>(w.row)],
                             out + static_cast<std::int64_t>(w.row) * layers_[j].width * C, false, C);
       }
       // 2. The warps, per tap family and block of rows: each tap is loaded once for all the views
       // that share it (one per focus), and each view reads its group's blurred layers.
 #pragma omp for schedule(dynamic)
       for (std::int64_t i = 0; i < warp_items; ++i) {
-        const size_t f = static_cast<size_t>(i / blocks);
-        const std::int64_t r0 = (i % blocks) * kWarpBlock, r1 = std::min(R, r0 + kWarpBlock);
-        const std::vector<int>& fam = families_[f];
-        if (C != 1) {
-          for (int v : fam) warp_view_channels(f, v, sc, r0, r1, C, y);
-          continue;
-        }
-        if (L <= kMaxFusedLayers && fam.size() <= kMaxFusedViews) {
-          // Each row's taps are loaded once for every view of the family and every layer.
-          const float* imgs[kMaxFusedViews][kMaxFusedLayers];
-          float* ys[kMaxFusedViews];
-          const std::int32_t* idx[kMaxFusedLayers];
-          const float *fxs[kMaxFusedLayers], *fys[kMaxFusedLayers];
-          std::int32_t sx[kMaxFusedLayers], sy[kMaxFusedLayers];
-          for (std::int64_t j = 0; j < L; ++j) {
-            const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
-            idx[j] = tap_index_.data() + base, fxs[j] = tap_fx_.data() + base, fys[j] = tap_fy_.data() + base;
-            sx[j] = layers_[static_cast<size_t>(j)].step_x, sy[j] = layers_[static_cast<size_t>(j)].step_y;
-          }
-          const size_t nv = fam.size();
-          for (size_t k = 0; k < nv; ++k) {
-            ys[k] = y + view_offset(fam[k]);
-            for (std::int64_t j = 0; j < L; ++j) imgs[k][j] = sc.blurred[static_cast<size_t>(view_group_[fam[k]] * L + j)].data();
-          }
-          // View by view over a block of rows whose taps stay in L1: the layers of a view fused.
-          for (size_t k = 0; k < nv; ++k) {
-            float* yk = ys[k];
-            if (L == 2) {
-              const float *b0 = imgs[k][0], *b1 = imgs[k][1];
-              std::int64_t r = r0;
+        const WarpItem& w = warps[static_cast<size_t>(i)];
+        warp_family(static_cast<size_t>(w.family), w.r0, w.r1, sc, C, y);
+      }
+    }
+  }
+
+  // Rows [r0, r1) of every view of family f: y = the sum over layers of the warped blurred layers.
+  void warp_family(size_t f, std::int64_t r0, std::int64_t r1, const Scratch& sc, int C, float* y) const {
+    const std::int64_t L = num_layers(), R = rows_per_view();
+    const std::vector<int>& fam = families_[f];
+    if (C != 1) {
+      for (int v : fam) warp_view_channels(f, v, sc, r0, r1, C, y);
+      return;
+    }
+    if (L <= kMaxFusedLayers && fam.size() <= kMaxFusedViews) {
+      // Each row's taps are loaded once for every view of the family and every layer.
+      const float* imgs[kMaxFusedViews][kMaxFusedLayers];
+      float* ys[kMaxFusedViews];
+      const std::int32_t* idx[kMaxFusedLayers];
+      const float *fxs[kMaxFusedLayers], *fys[kMaxFusedLayers];
+      std::int32_t sx[kMaxFusedLayers], sy[kMaxFusedLayers];
+      for (std::int64_t j = 0; j < L; ++j) {
+        const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
+        idx[j] = tap_index_.data() + base, fxs[j] = tap_fx_.data() + base, fys[j] = tap_fy_.data() + base;
+        sx[j] = layers_[static_cast<size_t>(j)].step_x, sy[j] = layers_[static_cast<size_t>(j)].step_y;
+      }
+      const size_t nv = fam.size();
+      for (size_t k = 0; k < nv; ++k) {
+        ys[k] = y + view_offset(fam[k]);
+        for (std::int64_t j = 0; j < L; ++j) imgs[k][j] = sc.blurred[static_cast<size_t>(view_group_[fam[k]] * L + j)].data();
+      }
+      // View by view over a block of rows whose taps stay in L1: the layers of a view fused.
+      for (size_t k = 0; k < nv; ++k) {
+        float* yk = ys[k];
+        if (L == 2) {
+          const float *b0 = imgs[k][0], *b1 = imgs[k][1];
+          std::int64_t r = r0;
 #ifdef __AVX2__
-              for (; r + 8 <= r1; r += 8)
-                store8(yk + r, sample8(b0, idx[0] + r, sx[0], sy[0], fxs[0] + r, fys[0] + r) +
-                                   sample8(b1, idx[1] + r, sx[1], sy[1], fxs[1] + r, fys[1] + r));
+          for (; r + 8 <= r1; r += 8)
+            store8(yk + r, sample8(b0, idx[0] + r, sx[0], sy[0], fxs[0] + r, fys[0] + r) +
+                               sample8(b1, idx[1] + r, sx[1], sy[1], fxs[1] + r, fys[1] + r));
 #endif
-              for (; r < r1; ++r)
-                yk[r] = sample(b0, idx[0][r], sx[0], sy[0], fxs[0][r], fys[0][r]) + sample(b1, idx[1][r], sx[1], sy[1], fxs[1][r], fys[1][r]);
-            } else {
-              for (std::int64_t r = r0; r < r1; ++r) {
-                // y = 0 + s_0 + s_1 + ...: the first layer assigns.
-                float acc = sample(imgs[k][0], idx[0][r], sx[0], sy[0], fxs[0][r], fys[0][r]);
-                for (std::int64_t j = 1; j < L; ++j) acc += sample(imgs[k][j], idx[j][r], sx[j], sy[j], fxs[j][r], fys[j][r]);
-                yk[r] = acc;
-              }
-            }
+          for (; r < r1; ++r)
+            yk[r] = sample(b0, idx[0][r], sx[0], sy[0], fxs[0][r], fys[0][r]) + sample(b1, idx[1][r], sx[1], sy[1], fxs[1][r], fys[1][r]);
+        } else {
+          for (std::int64_t r = r0; r < r1; ++r) {
+            // y = 0 + s_0 + s_1 + ...: the first layer assigns.
+            float acc = sample(imgs[k][0], idx[0][r], sx[0], sy[0], fxs[0][r], fys[0][r]);
+            for (std::int64_t j = 1; j < L; ++j) acc += sample(imgs[k][j], idx[j][r], sx[j], sy[j], fxs[j][r], fys[j][r]);
+            yk[r] = acc;
           }
-          continue;
         }
-        for (int v : fam) {
-          float* yv = y + view_offset(v);
-          for (std::int64_t j = 0; j < L; ++j) {
-            const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
-            const float* img = sc.blurred[static_cast<size_t>(view_group_[v] * L + j)].data();
-            const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
-            const std::int32_t* idx = tap_index_.data() + base;
-            const float* fx = tap_fx_.data() + base;
-            const float* fy = tap_fy_.data() + base;
-            const std::int32_t sx = lg.step_x, sy = lg.step_y;
-            if (j == 0) {
-              for (std::int64_t r = r0; r < r1; ++r) yv[r] = sample(img, idx[r], sx, sy, fx[r], fy[r]);
-            } else {
-              for (std::int64_t r = r0; r < r1; ++r) yv[r] += sample(img, idx[r], sx, sy, fx[r], fy[r]);
-            }
-          }
+      }
+      return;
+    }
+    for (int v : fam) {
+      float* yv = y + view_offset(v);
+      for (std::int64_t j = 0; j < L; ++j) {
+        const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
+        const float* img = sc.blurred[static_cast<size_t>(view_group_[v] * L + j)].data();
+        const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
+        const std::int32_t* idx = tap_index_.data() + base;
+        const float* fx = tap_fx_.data() + base;
+        const float* fy = tap_fy_.data() + base;
+        const std::int32_t sx = lg.step_x, sy = lg.step_y;
+        if (j == 0) {
+          for (std::int64_t r = r0; r < r1; ++r) yv[r] = sample(img, idx[r], sx, sy, fx[r], fy[r]);
+        } else {
+          for (std::int64_t r = r0; r < r1; ++r) yv[r] += sample(img, idx[r], sx, sy, fx[r], fy[r]);
         }
       }
     }
   }
 
-  void adjoint_impl(const float* y, float* x, int C) const {
+  // Splats rows [r0, r1) of the views of family f whose focus group lies in [g0, g1) into their
+  // (group, layer j) images: rows in order, and the views of a row in family order.
+  void splat_family(size_t f, std::int64_t j, std::int64_t g0, std::int64_t g1, std::int64_t r0, std::int64_t r1, Scratch& sc,
+                    const float* y, int C) const {
+    const std::int64_t L = num_layers(), R = rows_per_view(), n = r1 - r0;
+    const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
+    const std::int32_t sx = lg.step_x, sy = lg.step_y;
+    const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R + r0;
+    const std::int32_t* idx = tap_index_.data() + base;
+    const float* fx = tap_fx_.data() + base;
+    const float* fy = tap_fy_.data() + base;
+    if (C != 1) {
+#ifdef __AVX2__
+      if (C == 3 && sx == 1 && families_[f].size() <= kMaxFusedViews) {
+        float* ims[kMaxFusedViews];
+        const float* yvs[kMaxFusedViews];
+        size_t nv = 0;
+        for (int v : families_[f]) {
+          const std::int64_t g = view_group_[v];
+          if (g >= g0 && g < g1) ims[nv] = sc.acc[static_cast<size_t>(g * L + j)].data(), yvs[nv] = y + (view_offset(v) + r0) * 3, ++nv;
+        }
+        splat_family3(ims, yvs, nv, idx, fx, fy, n, sy);
+        return;
+      }
+#endif
+      for (int v : families_[f]) {
+        const std::int64_t g = view_group_[v];
+        if (g < g0 || g >= g1) continue;
+        float* im = sc.acc[static_cast<size_t>(g * L + j)].data();
+        const float* yv = y + (view_offset(v) + r0) * C;
+        if (C == 3) splat_view_channels<3>(im, idx, fx, fy, n, sx, sy, yv);
+        else if (C == 2) splat_view_channels<2>(im, idx, fx, fy, n, sx, sy, yv);
+        else splat_view_channels<4>(im, idx, fx, fy, n, sx, sy, yv);
+      }
+      return;
+    }
+    // The family's views of these groups: each row's tap and weights are computed once for all of them.
+    float* ims[kMaxFusedViews];
+    const float* yvs[kMaxFusedViews];
+    size_t nv = 0;
+    for (int v : families_[f]) {
+      const std::int64_t g = view_group_[v];
+      if (g < g0 || g >= g1) continue;
+      float* im = sc.acc[static_cast<size_t>(g * L + j)].data();
+      const float* yv = y + view_offset(v) + r0;
+      if (families_[f].size() > kMaxFusedViews) {
+        for (std::int64_t r = 0; r < n; ++r) splat(im, idx[r], sx, sy, fx[r], fy[r], yv[r]);
+      } else {
+        ims[nv] = im, yvs[nv] = yv, ++nv;
+      }
+    }
+    for (std::int64_t r = 0; nv > 0 && r < n; ++r) {
+      const std::int32_t i = idx[r];
+      const float tx = fx[r], ty = fy[r];
+      const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
+      for (size_t k = 0; k < nv; ++k) {
+        float* p = ims[k] + i;
+        const float value = yvs[k][r];
+        p[0] += w00 * value;
+        p[sx] += w01 * value;
+        p[sy] += w10 * value;
+        p[sy + sx] += w11 * value;
+      }
+    }
+  }
+
+  void adjoint_over(const float* y, float* x, int C, const FastBlock* blk) const {
     const std::int64_t L = num_layers(), G = static_cast<std::int64_t>(group_views_.size()), R = rows_per_view();
     ScratchLease lease(*this, C);
     Scratch& sc = lease.get();
     prepare_adjoint(sc);
     // Splat targets: a layer and a range of focus groups, at least as many targets as threads. Each
     // image (group, layer) is written by one thread, its views in family order, whatever the split.
-    const bool parallel = rows() > 32768;
+    const bool parallel = (blk ? blk->kept_rows_total : rows()) > 32768;
     const std::int64_t threads = parallel ? omp_get_max_threads() : 1;
     const std::int64_t chunks = std::clamp<std::int64_t>((threads + L - 1) / L, 1, G);
     const std::int64_t targets = L * chunks;
-    const std::int64_t items = static_cast<std::int64_t>(adjoint_items_.size());
+    const std::vector<WorkItem>& out_items = blk ? blk->out_items : adjoint_items_;
+    const std::int64_t items = static_cast<std::int64_t>(out_items.size());
 #pragma omp parallel if (parallel)
     {
       // 1. Splat.
@@ -820,8 +1076,9 @@ class FastModel final : public ForwardModel {
           const size_t img = static_cast<size_t>(g * L + j);
           std::vector<float>& a = sc.acc[img];
           if (kernels_[img].direct) {
-            // Only the touched spans can receive a splat; the correlation reads only those.
-            const auto& spans = touched_[img];
+            // Only the touched spans can receive a splat; the correlation reads only those (a block:
+            // where its rows splat; FastBlock says why that is enough).
+            const auto& spans = blk ? blk->cleared[static_cast<size_t>(j)] : touched_[img];
             for (int r = 0; r < lg.height; ++r)
               if (spans[r].lo <= spans[r].hi)
                 std::fill(a.begin() + (static_cast<std::int64_t>(r) * lg.width + spans[r].lo) * C,
@@ -830,66 +1087,12 @@ class FastModel final : public ForwardModel {
             std::fill(a.begin(), a.end(), 0.f);
           }
         }
-        const std::int32_t sx = lg.step_x, sy = lg.step_y;
-        for (size_t f = 0; C != 1 && f < families_.size(); ++f) {
-          const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
-#ifdef __AVX2__
-          if (C == 3 && sx == 1 && families_[f].size() <= kMaxFusedViews) {
-            float* ims[kMaxFusedViews];
-            const float* yvs[kMaxFusedViews];
-            size_t nv = 0;
-            for (int v : families_[f]) {
-              const std::int64_t g = view_group_[v];
-              if (g >= g0 && g < g1) ims[nv] = sc.acc[static_cast<size_t>(g * L + j)].data(), yvs[nv] = y + view_offset(v) * 3, ++nv;
-            }
-            splat_family3(ims, yvs, nv, tap_index_.data() + base, tap_fx_.data() + base, tap_fy_.data() + base, R, sy);
+        for (size_t f = 0; f < families_.size(); ++f) {
+          if (!blk) {
+            splat_family(f, j, g0, g1, 0, R, sc, y, C);
             continue;
           }
-#endif
-          for (int v : families_[f]) {
-            const std::int64_t g = view_group_[v];
-            if (g < g0 || g >= g1) continue;
-            float* im = sc.acc[static_cast<size_t>(g * L + j)].data();
-            const float* yv = y + view_offset(v) * C;
-            if (C == 3) splat_view_channels<3>(im, tap_index_.data() + base, tap_fx_.data() + base, tap_fy_.data() + base, R, sx, sy, yv);
-            else if (C == 2) splat_view_channels<2>(im, tap_index_.data() + base, tap_fx_.data() + base, tap_fy_.data() + base, R, sx, sy, yv);
-            else splat_view_channels<4>(im, tap_index_.data() + base, tap_fx_.data() + base, tap_fy_.data() + base, R, sx, sy, yv);
-          }
-        }
-        for (size_t f = 0; C == 1 && f < families_.size(); ++f) {
-          const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
-          const std::int32_t* idx = tap_index_.data() + base;
-          const float* fx = tap_fx_.data() + base;
-          const float* fy = tap_fy_.data() + base;
-          // The family's views of this target's groups: each row's tap and weights are computed
-          // once for all of them.
-          float* ims[kMaxFusedViews];
-          const float* yvs[kMaxFusedViews];
-          size_t nv = 0;
-          for (int v : families_[f]) {
-            const std::int64_t g = view_group_[v];
-            if (g < g0 || g >= g1) continue;
-            float* im = sc.acc[static_cast<size_t>(g * L + j)].data();
-            const float* yv = y + view_offset(v);
-            if (families_[f].size() > kMaxFusedViews) {
-              for (std::int64_t r = 0; r < R; ++r) splat(im, idx[r], sx, sy, fx[r], fy[r], yv[r]);
-            } else {
-              ims[nv] = im, yvs[nv] = yv, ++nv;
-            }
-          }
-          for (std::int64_t r = 0; nv > 0 && r < R; ++r) {
-            const std::int32_t i = idx[r];
-            const float tx = fx[r], ty = fy[r];
-            const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
-            for (size_t k = 0; k < nv; ++k) {
-              float* p = ims[k] + i;
-              const float value = yvs[k][r];
-              p[0] += w00 * value;
-              p[sx] += w01 * value;
-              p[sy] += w10 * value;
-              p[sy + sx] += w11 * value;
-            }
-          }
+          for (const IndexRange& run : blk->family_rows[f]) splat_family(f, j, g0, g1, run.begin, run.end, sc, y, C);
         }
         for (std::int64_t g = g0; g < g1; ++g) {
           const size_t img = static_cast<size_t>(g * L + j);
@@ -899,11 +1102,22 @@ class FastModel final : public ForwardModel {
       // 2. x_j = sum over groups, in group order, of the splat image correlated with the flipped kernel.
 #pragma omp for schedule(dynamic, 4)
       for (std::int64_t i = 0; i < items; ++i) {
-        const WorkItem& w = adjoint_items_[static_cast<size_t>(i)];
+        const WorkItem& w = out_items[static_cast<size_t>(i)];
         const size_t j = static_cast<size_t>(w.target);
         const LayerGeometry& lg = layers_[j];
         const std::int64_t row_len = static_cast<std::int64_t>(lg.width) * C;
         float* xr = x + layer_offset(static_cast<int>(j)) * C + static_cast<std::int64_t>(w.row) * row_len;
+        if (blk) {
+          // A group's correlation adds exactly 0 where the full product skips it, so the columns
+          // get the full product's bits.
+          const RowSpan span = blk->out[j][static_cast<size_t>(w.row)];
+          std::fill(xr + static_cast<std::int64_t>(span.lo) * C, xr + static_cast<std::int64_t>(span.hi + 1) * C, 0.f);
+          for (std::int64_t g = 0; g < G; ++g) {
+            const size_t t = static_cast<size_t>(g * L) + j;
+            correlate_span(sc.acc[t].data(), lg, kernels_[t].flipped, w.row, span, xr, true, C);
+          }
+          continue;
+        }
         std::fill(xr, xr + row_len, 0.f);
         for (std::int64_t g = 0; g < G; ++g) {
           const size_t t = static_cast<size_t>(g * L) + j;
@@ -920,7 +1134,6 @@ class FastModel final : public ForwardModel {
       }
     }
   }
-
   static constexpr std::int64_t kWarpBlock = 1024;
   // Batched products take up to this many channels (cv::filter2D's interleaved images); more go
   // through the per-channel default.
@@ -952,6 +1165,28 @@ class FastModel final : public ForwardModel {
   // the whole layer through filter2D; adjoint: a layer (target = layer) and a row of it.
   struct WorkItem {
     int target, row;
+  };
+  // One unit of warp work: rows [r0, r1) of every view of a family.
+  struct WarpItem {
+    int family;
+    std::int64_t r0, r1;
+  };
+  // The fast model's block (make_block below): its rows per family, and what their products read
+  // and write. Each piece is the full model's, restricted: the blur on the layer pixels the block's
+  // taps read, the warps and splats of its rows, the adjoint's correlation where it can reach the
+  // block's columns.
+  struct FastBlock final : ProblemBlock {
+    std::vector<std::vector<IndexRange>> family_rows;  // [family]: runs of rows r < R, for every view of it
+    std::vector<std::vector<RowSpan>> read;            // [group * L + layer][layer row]: what the warps read
+    // [layer][layer row]: the splat images cleared before the splat (the reads of every group: where
+    // the block's rows splat), and the correlation's output (those grown by the kernels' reach:
+    // every column of the block). A block column's correlation reads only pixels that the block's
+    // rows alone splat (a row that splats within the reach of a column sees it, so it is in the
+    // block): what other rows left in the images elsewhere never reaches the block's columns.
+    std::vector<std::vector<RowSpan>> cleared, out;
+    std::vector<WorkItem> blur_items, out_items;
+    std::vector<WarpItem> warp_items;
+    std::int64_t kept_rows_total = 0;  // rows of y in the block
   };
   // A float image left uninitialised: the blurred layers are written on their touched spans before
   // any warp reads them (the spans hold every bilinear neighbour a tap reads), so only the padding
@@ -1126,6 +1361,9 @@ class FastModel final : public ForwardModel {
     adjoint_items_.clear();
     for (size_t j = 0; j < L; ++j)
       for (int r = 0; r < layers_[j].height; ++r) adjoint_items_.push_back({static_cast<int>(j), r});
+    warp_items_.clear();
+    for (size_t f = 0; f < families_.size(); ++f)
+      for (std::int64_t r0 = 0; r0 < R; r0 += kWarpBlock) warp_items_.push_back({static_cast<int>(f), r0, std::min(R, r0 + kWarpBlock)});
   }
 
   std::unique_ptr<Scratch> make_scratch(int C) const {
@@ -1384,6 +1622,7 @@ class FastModel final : public ForwardModel {
   std::vector<std::vector<RowSpan>> touched_;      // [group * L + layer][layer row]: pixels the warps read
   std::vector<std::vector<RowSpan>> adjoint_out_;  // [group * L + layer][layer row]: where P^T can be non-zero
   std::vector<WorkItem> apply_items_, adjoint_items_;
+  std::vector<WarpItem> warp_items_;  // the full apply's: every family, in blocks of kWarpBlock rows
   mutable std::mutex pool_mutex_;
   mutable std::vector<std::unique_ptr<Scratch>> pool_;
 };

@@ -63,6 +63,27 @@ struct ModelSetup {
 };
 Status validate(const ModelSetup& setup);
 
+// A half-open range [begin, end) of rows of y or of columns of x.
+struct IndexRange {
+  std::int64_t begin = 0, end = 0;
+};
+
+// A block of the problem for block-coordinate updates (issue 4: "when streaming, unchanged tiles are
+// skipped"). When a stream's targets change on a few rows, a solve may update only `columns`, the
+// layer pixels those rows see, from the residual of `rows`, every row that sees one of those
+// columns. Because `rows` holds every such row, P^T restricted to `rows` is exact on `columns`, and
+// an update of `columns` changes P x on `rows` only: everything else of the problem is skipped, and
+// what is computed is the block-coordinate method itself, not an approximation of it. Made by
+// ForwardModel::make_block; a model keeps its own data for the block's products in a subclass.
+class ProblemBlock {
+ public:
+  virtual ~ProblemBlock() = default;
+  std::vector<IndexRange> rows;     // of y, ascending and disjoint
+  std::vector<IndexRange> columns;  // of x, ascending and disjoint
+  std::int64_t row_count() const;
+  std::int64_t column_count() const;
+};
+
 class ForwardModel {
  public:
   virtual ~ForwardModel() = default;
@@ -90,6 +111,17 @@ class ForwardModel {
   // apply/adjoint itself. C must be >= 1.
   virtual void apply_channels(const float* x, float* y, int C) const;
   virtual void adjoint_channels(const float* y, float* x, int C) const;
+  // Block-coordinate products (ProblemBlock). make_block: the block of the layer pixels that
+  // `changed_rows` (rows of y, ascending and disjoint) see; Unsupported for a model that cannot
+  // bound its rows' footprints (the solve then updates everything), InvalidArgument for ranges out
+  // of order or outside y.
+  virtual Result<std::unique_ptr<ProblemBlock>> make_block(const std::vector<IndexRange>& changed_rows) const;
+  // y = P x on block.rows, C interleaved channels; y elsewhere is not written. Each value is the
+  // bits apply_channels gives it.
+  virtual void apply_block(const ProblemBlock& block, const float* x, float* y, int C) const;
+  // x = P^T y on block.columns, y read on block.rows only (elsewhere it may hold anything); x
+  // elsewhere is left undefined. Each value on block.columns is the bits adjoint_channels gives it.
+  virtual void adjoint_block(const ProblemBlock& block, const float* y, float* x, int C) const;
   // What SART needs: P 1 and P^T w (w = per-row weights, or all ones when null).
   virtual std::vector<float> row_sums() const;
   virtual std::vector<float> column_sums(const float* row_weights) const;
