@@ -1,5 +1,9 @@
 #include "core/process_stats.h"
 
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -46,6 +50,13 @@ Status reset_peak_rss() {
   return Status::Ok();
 #else
   return Unsupported("resetting the peak RSS needs Linux /proc");
+#endif
+}
+
+void keep_freed_memory() {
+#if defined(__GLIBC__)
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
 #endif
 }
 

@@ -133,6 +133,7 @@ FastTargetRenderer::FastTargetRenderer(FastTargetGeometry geometry, bool track_c
 }
 
 void FastTargetRenderer::reset() {
+  rendered_rows_.clear();
   planes_.clear();
   order_.clear();
   channels_ = 0;
@@ -458,6 +459,13 @@ Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int chan
       }
     }
   composite_rows(&runs, channels);
+  // The runs come family by family and tile by tile; the rendered rows are them in ascending order.
+  std::sort(runs.begin(), runs.end(), [](const RowRun& a, const RowRun& b) { return a.begin < b.begin; });
+  rendered_rows_.clear();
+  for (const RowRun& run : runs) {
+    if (!rendered_rows_.empty() && rendered_rows_.back().end >= run.begin) rendered_rows_.back().end = std::max(rendered_rows_.back().end, run.end);
+    else rendered_rows_.push_back({run.begin, run.end});
+  }
   return finish(rep);
 }
 

@@ -85,6 +85,12 @@ class FastTargetRenderer {
   std::uint64_t history_bytes(const Scene& scene, int channels) const;
   const FastTargetGeometry& geometry() const { return geometry_; }
 
+  // The rows the last render re-rendered when it was incremental (report.full false): runs of rows
+  // v * R + r, ascending. Every other row holds the previous frame's target, bit for bit. Empty
+  // after a full render. Why: a stream's block-coordinate solve updates only what these rows see
+  // (SolveOptions::skip_unchanged).
+  const std::vector<IndexRange>& rendered_rows() const { return rendered_rows_; }
+
   // One frame, no stream: what render_scene_targets_fast runs (no change tracking is built and no
   // frame is kept; the scene is not validated again: its callers have).
   static Result<std::vector<float>> render_once(const Scene& scene, FastTargetGeometry geometry, int channels);
@@ -136,6 +142,7 @@ class FastTargetRenderer {
   bool track_changes_ = true;              // false: one frame only (render_once)
   int channels_ = 0;                       // of targets_; 0: no previous frame
   std::vector<float> targets_;
+  std::vector<IndexRange> rendered_rows_;  // of the last incremental render
 };
 
 }  // namespace fro::solver::detail

@@ -41,7 +41,7 @@ Result<std::vector<cv::Mat>> read_layers(const std::string& dir, int count) {
 }
 
 nlohmann::json to_json(const SolveSummary& s) {
-  return {
+  nlohmann::json j = {
       {"method", s.method},
       {"model", s.model},
       {"solver", s.solver},
@@ -61,6 +61,14 @@ nlohmann::json to_json(const SolveSummary& s) {
       {"time_s", s.time_s},
       {"peak_memory_estimate_mb", static_cast<double>(s.peak_memory_estimate_bytes) / (1 << 20)},
   };
+  // Only a solve asked to skip unchanged tiles says what it did.
+  if (s.block_update || !s.block_refused.empty()) {
+    j["block_update"] = s.block_update;
+    j["block_rows"] = s.block_rows;
+    j["block_cols"] = s.block_cols;
+    if (!s.block_refused.empty()) j["block_refused"] = s.block_refused;
+  }
+  return j;
 }
 
 nlohmann::json solution_json(const ProblemSpec& spec, const SolveOptions& o, const SolveSummary& summary) {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <deque>
 #include <numeric>
 #include <utility>
 
@@ -95,6 +96,11 @@ Status validate(const SolveOptions& o) {
   if (o.lfs_views_per_side < 1 || o.lfs_views_per_side > 32)
     return InvalidArgument("lfs_views_per_side: must be in [1, 32], got " + std::to_string(o.lfs_views_per_side));
   if (!(o.eyebox_m >= 0 && o.eyebox_m < 0.1)) return InvalidArgument("eyebox_m: must be in [0, 0.1) m, got " + std::to_string(o.eyebox_m));
+  if (o.settle_frames < 1 || o.settle_frames > 64)
+    return InvalidArgument("settle_frames: must be in [1, 64] (frames a changed row stays in the block), got " + std::to_string(o.settle_frames));
+  if (!(o.refresh_share >= 0 && o.refresh_share <= 1))
+    return InvalidArgument("refresh_share: must be in [0, 1] (the share of each view's rows a block frame refreshes), got " +
+                           std::to_string(o.refresh_share));
   if (o.threads < 0 || o.threads > 1024) return InvalidArgument("threads: must be in [0, 1024], got " + std::to_string(o.threads));
   return Status::Ok();
 }
@@ -501,6 +507,43 @@ struct Solver::Impl {
   }
   MemoryEstimate memory;
   double setup_s = 0;
+  // skip_unchanged: the next share of every view's rows that a block frame refreshes (a cycle over
+  // the rows, so a still region keeps converging), in rows from the start of a view.
+  std::int64_t refresh_cursor = 0;
+  // skip_unchanged: the changed rows of the last settle_frames - 1 frames before this one.
+  std::deque<std::vector<IndexRange>> recently_changed;
+  // The rows a block frame starts from: the rows changed in this frame and the settle_frames - 1
+  // before it, and this frame's share of the refresh cycle, the same rows [a, a + n) of every view,
+  // n = ceil(refresh_share R), a advancing by n each block frame (wrapping at R).
+  std::vector<IndexRange> block_rows(const std::vector<IndexRange>& changed, std::int64_t R, int views, const SolveOptions& o) {
+    std::vector<IndexRange> all(changed);
+    for (const auto& earlier : recently_changed) all.insert(all.end(), earlier.begin(), earlier.end());
+    recently_changed.push_back(changed);
+    while (static_cast<int>(recently_changed.size()) > o.settle_frames - 1) recently_changed.pop_front();
+    const std::int64_t n = std::min<std::int64_t>(R, static_cast<std::int64_t>(std::ceil(o.refresh_share * static_cast<double>(R))));
+    if (n > 0 && R > 0) {
+      const std::int64_t a = refresh_cursor % R;
+      refresh_cursor = (a + n) % R;
+      for (int v = 0; v < views; ++v) {
+        const std::int64_t base = static_cast<std::int64_t>(v) * R;
+        if (a + n <= R) {
+          all.push_back({base + a, base + a + n});
+        } else {  // wraps: the view's start, then its end
+          all.push_back({base, base + a + n - R});
+          all.push_back({base + a, base + R});
+        }
+      }
+    }
+    // Their union, ascending and disjoint.
+    std::sort(all.begin(), all.end(), [](const IndexRange& x, const IndexRange& y) { return x.begin < y.begin; });
+    std::vector<IndexRange> out;
+    for (const IndexRange& r : all) {
+      if (r.end <= r.begin) continue;
+      if (!out.empty() && out.back().end >= r.begin) out.back().end = std::max(out.back().end, r.end);
+      else out.push_back(r);
+    }
+    return out;
+  }
 };
 
 Solver::Solver() : impl_(new Impl) {}
@@ -635,6 +678,7 @@ struct IterationProblem {
   const float* col_steps = nullptr;
   double weight_total = 1;
   const SolveOptions* options = nullptr;
+  const ProblemBlock* block = nullptr;  // skip_unchanged: the block the iterations update (iterate_block)
 };
 
 // One channel's course through the iterations.
@@ -812,6 +856,138 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   }
   return out;
 }
+// Ranges cut into pieces of at most `piece` indices, in order: the units of the block's parallel
+// passes (fixed by the block, so sums over them have the same bits for any thread count).
+std::vector<IndexRange> pieces_of(const std::vector<IndexRange>& ranges, std::int64_t piece) {
+  std::vector<IndexRange> out;
+  for (const IndexRange& r : ranges)
+    for (std::int64_t i = r.begin; i < r.end; i += piece) out.push_back({i, std::min(r.end, i + piece)});
+  return out;
+}
+
+// [0, n) less the ascending, disjoint `ranges`.
+std::vector<IndexRange> complement_of(const std::vector<IndexRange>& ranges, std::int64_t n) {
+  std::vector<IndexRange> out;
+  std::int64_t at = 0;
+  for (const IndexRange& r : ranges) {
+    if (r.begin > at) out.push_back({at, r.begin});
+    at = r.end;
+  }
+  if (at < n) out.push_back({at, n});
+  return out;
+}
+
+std::int64_t count_of(const std::vector<IndexRange>& ranges) {
+  std::int64_t n = 0;
+  for (const IndexRange& r : ranges) n += r.end - r.begin;
+  return n;
+}
+
+// ordered_sums over pieces: term(i0, i1, acc) per piece, added in piece order.
+template <int kC, typename Term>
+std::vector<double> ordered_piece_sums(const std::vector<IndexRange>& pieces, int C, Term&& term) {
+  const int nc = kC > 0 ? kC : C;
+  const std::int64_t n = static_cast<std::int64_t>(pieces.size());
+  std::vector<double> partial(static_cast<size_t>(n * nc), 0.0);
+#pragma omp parallel for schedule(static) if (count_of(pieces) > 32768)
+  for (std::int64_t k = 0; k < n; ++k) term(pieces[static_cast<size_t>(k)].begin, pieces[static_cast<size_t>(k)].end, partial.data() + k * nc);
+  std::vector<double> total(static_cast<size_t>(nc), 0.0);
+  for (std::int64_t k = 0; k < n; ++k)
+    for (int c = 0; c < nc; ++c) total[c] += partial[static_cast<size_t>(k * nc + c)];
+  return total;
+}
+
+// Block-coordinate SART (SolveOptions::skip_unchanged) over all C channels: x changes on the
+// block's columns only, so P x changes on the block's rows only. `product` holds P x on every row
+// throughout (kept from the previous solve, or computed once), the rows outside the block keep the
+// start's residual (summed once, for the reported RMS over every row), and each iteration takes one
+// adjoint and one apply of the block. Every channel keeps its own course, as in iterate_channels.
+template <int kC>
+std::vector<ChannelOutcome> iterate_block(const IterationProblem& pb, IterationBuffers& buf) {
+  const ForwardModel& P = *pb.model;
+  const ProblemBlock& blk = *pb.block;
+  const SolveOptions& o = *pb.options;
+  const int C = kC > 0 ? kC : pb.channels;
+  const std::int64_t rows = P.rows(), cols = P.cols();
+  const float* ics = pb.col_steps;
+  const float lambda = static_cast<float>(o.relaxation);
+  const float mu = static_cast<float>(o.prior_weight);
+  std::vector<float>& x = buf.x;
+  std::vector<float>& x0 = buf.x0;
+  if (mu > 0) x0 = x;
+  std::vector<float>&res = buf.res, &product = buf.product, &grad = buf.grad;
+  const bool start_product_known = buf.product_channels == C && product.size() == static_cast<size_t>(rows * C) && buf.x_of_product == x;
+  buf.product_channels = 0;  // invalid until this solve ends
+  buf.start_product_reused = start_product_known;
+  res.resize(static_cast<size_t>(rows * C));
+  product.resize(static_cast<size_t>(rows * C));
+  grad.resize(static_cast<size_t>(cols * C));
+  if (!start_product_known) P.apply_channels(x.data(), product.data(), C);
+  const std::vector<IndexRange> row_pieces = pieces_of(blk.rows, 16384), col_pieces = pieces_of(blk.columns, 8192),
+                                rest_pieces = pieces_of(complement_of(blk.rows, rows), 16384);
+  const std::int64_t block_cols = count_of(blk.columns);
+  auto residual_sums = [&](const std::vector<IndexRange>& pieces) {
+    return ordered_piece_sums<kC>(pieces, C, [&](std::int64_t i0, std::int64_t i1, double* a) {
+      detail::scaled_residual(C, i0, i1, pb.targets, pb.row_weights, pb.row_scales, product.data(), res.data(), a);
+    });
+  };
+  const std::vector<double> rest = residual_sums(rest_pieces);  // the same after every iteration
+  auto rms_with = [&](const std::vector<double>& inside) {
+    std::vector<double> out(static_cast<size_t>(C));
+    for (int c = 0; c < C; ++c) out[c] = std::sqrt((rest[c] + inside[c]) / pb.weight_total);
+    return out;
+  };
+  std::vector<ChannelOutcome> out(static_cast<size_t>(C));
+  std::vector<char> active(static_cast<size_t>(C), 1);
+  int n_active = C;
+  auto freeze = [&](int c, int iterations, Termination t) {
+    out[c].iterations = iterations;
+    out[c].termination = t;
+    active[c] = 0;
+    --n_active;
+  };
+  std::vector<double> rms = rms_with(residual_sums(row_pieces));
+  for (int c = 0; c < C; ++c) out[c].history.push_back(rms[c]);
+  const std::int64_t n_col_pieces = static_cast<std::int64_t>(col_pieces.size());
+  int it = 0;
+  for (; it < o.iterations && n_active > 0; ++it) {
+    if (o.cancel && o.cancel()) {
+      for (int c = 0; c < C; ++c)
+        if (active[c]) freeze(c, it, Termination::kCancelled);
+      break;
+    }
+    P.adjoint_block(blk, res.data(), grad.data(), C);
+#pragma omp parallel for if (block_cols > 32768)
+    for (std::int64_t k = 0; k < n_col_pieces; ++k) {
+      const IndexRange p = col_pieces[static_cast<size_t>(k)];
+      if (n_active == C) {
+        detail::sart_step(C, p.begin, p.end, grad.data(), ics, lambda, mu, mu > 0 ? x0.data() : nullptr, x.data());
+        continue;
+      }
+      for (std::int64_t i = p.begin; i < p.end; ++i)  // some channels have converged and stay as they are
+        for (int c = 0; c < C; ++c) {
+          const std::int64_t e = i * C + c;
+          if (!active[c]) continue;
+          const float d = mu > 0 ? (grad[e] + mu * (x0[e] - x[e])) * ics[i] : grad[e] * ics[i];
+          x[e] = std::clamp(x[e] + lambda * d, 0.f, 1.f);
+        }
+    }
+    P.apply_block(blk, x.data(), product.data(), C);
+    const std::vector<double> next = rms_with(residual_sums(row_pieces));
+    for (int c = 0; c < C; ++c) {
+      if (!active[c]) continue;
+      out[c].history.push_back(next[c]);
+      const bool flat = o.tolerance > 0 && rms[c] > 0 && (rms[c] - next[c]) / rms[c] < o.tolerance && next[c] <= rms[c];
+      rms[c] = next[c];
+      if (flat || rms[c] == 0) freeze(c, it + 1, Termination::kConverged);
+    }
+  }
+  for (int c = 0; c < C; ++c)
+    if (active[c]) out[c].iterations = it;
+  buf.x_of_product = x;  // product is P x on every row, whatever ended the solve
+  buf.product_channels = C;
+  return out;
+}
 }  // namespace
 
 Result<detail::FastTargetReport> Solver::render_targets(const Scene& scene) {
@@ -907,16 +1083,22 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   const std::vector<float>* planar_targets = &own_targets;
   const double t_targets = now_s();
   double targets_before_s = 0;  // rendered by render_targets()
+  std::string targets_full_reason = "the targets are traced, not a stream's fast targets";  // empty: incremental
   if (targets_rendered) {
     sum.targets_tile_fraction = im.rendered_report.full ? 1.0 : im.rendered_report.tile_fraction();
+    targets_full_reason = im.rendered_report.full ? "the targets were rendered in full (" + im.rendered_report.full_reason + ")" : "";
     planar_targets = &im.fast_targets->targets();
     targets_before_s = im.rendered_s;
-  } else if (o.targets == TargetKind::kFast && im.solves > 0) {
+  } else if (o.targets == TargetKind::kFast && (im.solves > 0 || o.skip_unchanged)) {
+    // A stream's renderer (skip_unchanged asks for a stream: its first frame already keeps what the
+    // second one's block needs to know of the changes).
     FRO_RETURN_IF_ERROR(im.make_fast_targets());
     FRO_ASSIGN_OR_RETURN(const detail::FastTargetReport report, im.fast_targets->render(scene, channels));
     sum.targets_tile_fraction = report.full ? 1.0 : report.tile_fraction();
     planar_targets = &im.fast_targets->targets();
+    targets_full_reason = report.full ? "the targets were rendered in full (" + report.full_reason + ")" : "";
   } else if (o.targets == TargetKind::kFast) {
+    targets_full_reason = "the stream's first solve renders its targets in full";
     own_targets.resize(static_cast<size_t>(rows) * channels);
     FRO_RETURN_IF_ERROR(detail::render_scene_targets_fast(scene, detail::rig_fov(spec.stack), P.setup().views, spec.retina,
                                                           P.kept_rows(0), channels, own_targets));
@@ -956,7 +1138,20 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     for (std::int64_t r = 0; r < rows; ++r)
       for (int c = 0; c < C; ++c) buf.targets[static_cast<size_t>(r * C + c)] = targets[static_cast<size_t>(c * rows + r)];
   }
+  // skip_unchanged: the block of what the changed target rows see, when this solve can take one.
+  std::unique_ptr<ProblemBlock> block;
+  if (o.skip_unchanged) {
+    if (o.solver != SolverKind::kSart) sum.block_refused = "the solver is " + to_string(o.solver) + " (block updates are SART's)";
+    else if (!warm_same_channels) sum.block_refused = "no warm start of the scene's channel count (a stream's frame starts from the previous layers)";
+    else if (!targets_full_reason.empty()) sum.block_refused = targets_full_reason;
+    else {
+      Result<std::unique_ptr<ProblemBlock>> made = P.make_block(im.block_rows(im.fast_targets->rendered_rows(), R, P.num_views(), o));
+      if (made.ok()) block = std::move(*made);
+      else sum.block_refused = made.status().message();
+    }
+  }
   IterationProblem pb;
+  pb.block = block.get();
   pb.model = &P;
   pb.channels = C;
   pb.targets = C == 1 ? targets.data() : buf.targets.data();
@@ -966,7 +1161,13 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   pb.weight_total = im.weight_total;
   pb.options = &o;
   const std::vector<ChannelOutcome> outcome =
-      C == 1 ? iterate_channels<1>(pb, buf) : (C == 3 ? iterate_channels<3>(pb, buf) : iterate_channels<0>(pb, buf));
+      block ? (C == 1 ? iterate_block<1>(pb, buf) : (C == 3 ? iterate_block<3>(pb, buf) : iterate_block<0>(pb, buf)))
+            : (C == 1 ? iterate_channels<1>(pb, buf) : (C == 3 ? iterate_channels<3>(pb, buf) : iterate_channels<0>(pb, buf)));
+  if (block) {
+    sum.block_update = true;
+    sum.block_rows = block->row_count();
+    sum.block_cols = block->column_count();
+  }
   if (C == 1) detail::unpack_channel(x.data(), 0, spec.stack, layers);
   else copy_layers(layers, spec.stack, C, x.data(), /*to_x=*/false);
   // Reported as for one channel: channel 0's course; a cancel ends every channel.

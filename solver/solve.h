@@ -66,6 +66,25 @@ struct SolveOptions {
   // lfs: an n x n grid of pinholes spanning the eye-box (metres, full width).
   int lfs_views_per_side = 5;
   double eyebox_m = 0.010;
+  // A stream's solve (Solver, fast targets, SART, warm-started) updates only the layer pixels that
+  // the rows whose targets changed since the previous frame see, from the residual of the rows that
+  // see those pixels: block-coordinate SART (ForwardModel::make_block). The rest of the layers keep
+  // the start's values and none of their products are computed. Why: a moving object changes a
+  // tenth of a realtime frame's rows, and the unchanged rest is already solved by the frames
+  // before (docs/PERFORMANCE.md, "skipping unchanged tiles"). A solve that can't (the first frame,
+  // a full render, FISTA, the exact model) updates everything and says why in
+  // SolveSummary::block_refused.
+  bool skip_unchanged = false;
+  // skip_unchanged: each block frame also refreshes this share of every view's rows, the next in a
+  // cycle over the rows, so that what does not change keeps converging over the frames (the
+  // block-coordinate method's cyclic sweep; 0: never, and the unchanged rest stays as the frames
+  // before left it).
+  double refresh_share = 0.0625;
+  // skip_unchanged: a row whose target changed stays in the blocks of this many frames (this one
+  // and the next settle_frames - 1). Why: the region a moving object uncovers gets its target once,
+  // and five iterations from a ghosted start leave it unfinished; a full solve would go on
+  // improving it in the frames after (docs/PERFORMANCE.md, session 8). 1: only this frame's.
+  int settle_frames = 8;
   int threads = 0;  // OpenMP threads; 0: the runtime's default
   // Polled once per iteration; returning true ends the solve with Termination::kCancelled.
   std::function<bool()> cancel;
@@ -103,6 +122,11 @@ struct SolveSummary {
   // A stream's solve warm-started from the layers the previous solve ended on begins with that
   // solve's last product P x instead of computing it (one apply fewer; the same bits).
   bool start_product_reused = false;
+  // options.skip_unchanged: whether this solve updated a block, its rows and layer pixels (per
+  // channel), or why it updated everything.
+  bool block_update = false;
+  std::int64_t block_rows = 0, block_cols = 0;
+  std::string block_refused;
   double solve_s = 0;   // iterations
   double time_s = 0;    // all of it
   MemoryEstimate memory;

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "core/log.h"
+#include "core/process_stats.h"
 #include "daemon/controller.h"
 #include "daemon/rig_workbench.h"
 #include "daemon/sd_notify.h"
@@ -38,6 +39,7 @@ int fail(const fro::Status& status) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  fro::keep_freed_memory();  // a stream's per-frame buffers reused, not page-faulted anew
   std::string config_path, socket_path, level = "info";
   bool print_config = false;
   for (int i = 1; i < argc; ++i) {

@@ -292,7 +292,15 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
       rep.ours.model_name = solver->model()->name();
       rep.ours.model_bytes = solver->model()->memory_bytes();
     }
-    FRO_ASSIGN_OR_RETURN(SolveResult prev, solver->solve(c.frames.front()));
+    std::vector<cv::Mat> seed;
+    if (c.seed_iterations > 0) {
+      SolveOptions so = c.options;
+      so.iterations = c.seed_iterations;
+      so.skip_unchanged = false;
+      FRO_ASSIGN_OR_RETURN(SolveResult s, ::fro::solver::solve(c.frames.front(), spec, so));
+      seed = std::move(s.layers);
+    }
+    FRO_ASSIGN_OR_RETURN(SolveResult prev, solver->solve(c.frames.front(), seed.empty() ? nullptr : &seed));
     std::vector<cv::Mat> blend_before;  // patch_changes: the previous frame's blend
     if (c.warm_start && c.patch_changes) {
       FRO_ASSIGN_OR_RETURN(blend_before, linear_blend(c.frames.front(), spec.stack));
@@ -316,11 +324,19 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
       cpu_frames += process_cpu_seconds() - cpu0;
       iter_total += r.summary.solve_s;
       solver_targets_total += r.summary.targets_s;
+      if (r.summary.block_update) {
+        ++rep.block_frames;
+        rep.mean_block_row_fraction += static_cast<double>(r.summary.block_rows) / static_cast<double>(r.summary.rows);
+        rep.mean_block_col_fraction += static_cast<double>(r.summary.block_cols) / static_cast<double>(r.summary.cols);
+      } else if (rep.block_refused.empty()) {
+        rep.block_refused = r.summary.block_refused;
+      }
       rep.ours.rows = r.summary.rows;
       rep.ours.cols = r.summary.cols;
       if (static_cast<int>(f) == baseline_frame) ours_at_baseline_frame = r.layers;
       prev = std::move(r);
     }
+    if (rep.block_frames > 0) rep.mean_block_row_fraction /= rep.block_frames, rep.mean_block_col_fraction /= rep.block_frames;
     rep.frames_timed = static_cast<int>(c.frames.size()) - 1;
     rep.ours.iterations_s = iter_total / rep.frames_timed;
     rep.ours.targets_s = (frame_total - iter_total) / rep.frames_timed;

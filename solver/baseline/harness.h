@@ -109,6 +109,11 @@ struct RealtimeCase {
   // frame's time.
   bool patch_changes = false;
   int patch_margin_px = 2;
+  // Iterations of the seed frame (frame 0, not timed) before ours solves it as a stream's first
+  // frame: 0 for none (frame 0 gets the frame's own iterations, from its blend). Why: a stream that
+  // has run for a while has a converged background; a short run of frames from a 5-iteration seed
+  // measures mostly how far the background got (docs/PERFORMANCE.md, session 8). Ours only.
+  int seed_iterations = 0;
 };
 // Fast targets only: the timed frames' targets rendered both ways side by side, on the solver's own
 // geometry (views, kept rows): in full (detail::render_scene_targets_fast, what Solver::solve runs
@@ -135,6 +140,11 @@ struct RealtimeReport {
   // the baseline's last frame, so that the two sides' quality compares the same picture.
   Quality ours_quality_at_baseline_frame;
   double mean_patched_fraction = 0;  // patch_changes: of the layer pixels, per timed frame of ours
+  // options.skip_unchanged: ours' timed frames that updated a block, the block's mean share of the
+  // rows and of the layer pixels over those frames, and the first frame's reason for not taking one.
+  int block_frames = 0;
+  double mean_block_row_fraction = 0, mean_block_col_fraction = 0;
+  std::string block_refused;
 };
 Result<RealtimeReport> run_realtime(const RealtimeCase& c);
 // The side-by-side target measurement run_realtime makes (frames after the first are timed).

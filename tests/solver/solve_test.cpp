@@ -282,6 +282,103 @@ TEST(SolveTest, AStreamOfFastTargetsSolvesAsFreshSolversDoAndRendersOnlyTheChang
   }
 }
 
+// skip_unchanged: a warm frame updates only the layer pixels its changed target rows see. What
+// does not change keeps the start's bits; with every row refreshed the block is the whole problem
+// and the layers are the plain stream's, bit for bit; a solve that can't take a block says why.
+TEST(SolveTest, SkipUnchangedUpdatesOnlyTheBlockAndIsThePlainStreamWhenTheBlockIsEverything) {
+  baseline::SceneGeometry g{64, 32, {38.0, 19.0}, false, 2};
+  auto frames = baseline::moving_object_sequence(g, 1.0, 0.4, 0.05, 1.0, 4);
+  ASSERT_TRUE(frames.ok()) << frames.status().to_string();
+  ProblemSpec spec = small_spec();
+  spec.weights = WeightKind::kStep;
+  spec.weight_params.fovea_half_angle_deg = 8;
+  SolveOptions o = quick(3);
+  o.model = ModelKind::kFast;
+  o.targets = TargetKind::kFast;
+  SolveOptions skip = o;
+  skip.skip_unchanged = true;
+  skip.settle_frames = 1;
+  skip.refresh_share = 0;
+  SolveOptions everything = skip;
+  everything.refresh_share = 1;
+  auto plain = Solver::create(spec, o), blocks = Solver::create(spec, skip), whole = Solver::create(spec, everything);
+  ASSERT_TRUE(plain.ok() && blocks.ok() && whole.ok());
+  std::vector<cv::Mat> warm_plain, warm_blocks, warm_whole;
+  for (size_t f = 0; f < frames->size(); ++f) {
+    SCOPED_TRACE("frame " + std::to_string(f));
+    const Scene& scene = (*frames)[f];
+    auto p = (*plain)->solve(scene, f == 0 ? nullptr : &warm_plain);
+    auto b = (*blocks)->solve(scene, f == 0 ? nullptr : &warm_blocks);
+    auto w = (*whole)->solve(scene, f == 0 ? nullptr : &warm_whole);
+    ASSERT_TRUE(p.ok() && b.ok() && w.ok());
+    if (f == 0) {
+      // The first frame has no warm start: everything, and the reason.
+      EXPECT_FALSE(b->summary.block_update);
+      EXPECT_NE(b->summary.block_refused.find("no warm start"), std::string::npos) << b->summary.block_refused;
+      EXPECT_FALSE(p->summary.block_update);
+      EXPECT_TRUE(p->summary.block_refused.empty());
+    } else {
+      ASSERT_TRUE(b->summary.block_update) << b->summary.block_refused;
+      EXPECT_GT(b->summary.block_cols, 0);
+      EXPECT_LT(b->summary.block_cols, b->summary.cols);
+      EXPECT_LT(b->summary.block_rows, b->summary.rows);
+      // Only the block's layer pixels moved: at most block_cols of them (times the channels), and some did.
+      std::int64_t moved = 0;
+      for (size_t j = 0; j < b->layers.size(); ++j) {
+        cv::Mat diff;
+        cv::compare(b->layers[j].reshape(1), warm_blocks[j].reshape(1), diff, cv::CMP_NE);
+        moved += cv::countNonZero(diff);
+      }
+      EXPECT_GT(moved, 0);
+      EXPECT_LE(moved, b->summary.block_cols * b->summary.channels);
+      EXPECT_LT(b->summary.residual_history.back(), b->summary.residual_history.front());
+      // Every row refreshed: the block is the whole problem, and the plain stream's layers.
+      ASSERT_TRUE(w->summary.block_update);
+      for (size_t j = 0; j < p->layers.size(); ++j) EXPECT_EQ(cv::norm(w->layers[j], p->layers[j], cv::NORM_INF), 0.0) << "layer " << j;
+    }
+    warm_plain = p->layers, warm_blocks = b->layers, warm_whole = w->layers;
+  }
+  // A frame that changes nothing (the last one again) keeps the layers as they were.
+  auto again = (*blocks)->solve(frames->back(), &warm_blocks);
+  ASSERT_TRUE(again.ok());
+  EXPECT_TRUE(again->summary.block_update);
+  EXPECT_EQ(again->summary.block_rows, 0);
+  for (size_t j = 0; j < again->layers.size(); ++j) EXPECT_EQ(cv::norm(again->layers[j], warm_blocks[j], cv::NORM_INF), 0.0);
+}
+
+TEST(SolveTest, SkipUnchangedSaysWhyASolveUpdatedEverything) {
+  ProblemSpec spec = small_spec();
+  const Scene scene = plane_scene(0.7);
+  SolveOptions o = quick(2);
+  o.skip_unchanged = true;
+  struct Case {
+    ModelKind model;
+    TargetKind targets;
+    SolverKind solver;
+    const char* says;
+  };
+  for (const Case& c : {Case{ModelKind::kFast, TargetKind::kExact, SolverKind::kSart, "traced"},
+                        Case{ModelKind::kFast, TargetKind::kFast, SolverKind::kFista, "fista"},
+                        Case{ModelKind::kExact, TargetKind::kFast, SolverKind::kSart, "no block products"}}) {
+    o.model = c.model, o.targets = c.targets, o.solver = c.solver;
+    auto stream = Solver::create(spec, o);
+    ASSERT_TRUE(stream.ok());
+    auto first = (*stream)->solve(scene);
+    ASSERT_TRUE(first.ok());
+    auto second = (*stream)->solve(scene, &first->layers);
+    ASSERT_TRUE(second.ok());
+    EXPECT_FALSE(second->summary.block_update) << c.says;
+    EXPECT_NE(second->summary.block_refused.find(c.says), std::string::npos) << second->summary.block_refused;
+  }
+  o.settle_frames = 0;
+  EXPECT_EQ(Solver::create(spec, o).status().code(), ErrorCode::kInvalidArgument);
+  o.settle_frames = 8;
+  o.refresh_share = 1.5;
+  auto bad = Solver::create(spec, o);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("refresh_share"), std::string::npos);
+}
+
 // A solve warm-started from the layers the previous solve ended on begins with that solve's last
 // product; any other start computes its own. Both must give what a fresh solver gives.
 TEST(SolveTest, AWarmStartReusesTheLastProductOnlyForTheLayersItBelongsTo) {

@@ -83,6 +83,17 @@ class BenchCommand final : public cli::Command {
     o.flag("--grey", &grey_, "grey (one-channel) scenes instead of colour");
     o.flag("--no-baseline", &no_baseline_, "skip the assembled-matrix baseline");
     o.flag("--no-quality", &no_quality_, "skip the quality figures (exact-model evaluation is slow)");
+    o.flag("--skip-unchanged", &skip_unchanged_,
+           "realtime: each warm frame updates only the layer pixels its changed target rows see (block-coordinate SART, "
+           "SolveOptions::skip_unchanged; with --targets fast)");
+    o.option("--seed-iterations", &seed_iterations_,
+             "realtime: iterations of the (untimed) seed frame before the stream starts (default 0: the frame's own 5); "
+             "a converged background, as a stream that has run for a while has");
+    o.option("--settle-frames", &settle_frames_,
+             "realtime, --skip-unchanged: frames a changed row stays in the block (default 8; 1: only the frame it changed in)");
+    o.option("--refresh-share", &refresh_share_,
+             "realtime, --skip-unchanged: the share of every view's rows each frame refreshes besides the changed ones, "
+             "cycling over the rows (default 0.0625; 0: only the changed)");
     o.option("--out", &out_, "also write the JSON to this file (atomically)");
   }
   int run(const cli::Context& ctx) override {
@@ -115,6 +126,9 @@ class BenchCommand final : public cli::Command {
     o.threads = threads_;
     o.prior_weight = prior_weight_;
     o.targets = targets_ == "fast" ? solver::TargetKind::kFast : solver::TargetKind::kExact;
+    o.skip_unchanged = skip_unchanged_;
+    o.refresh_share = refresh_share_;
+    o.settle_frames = settle_frames_;
     return o;
   }
 
@@ -170,6 +184,12 @@ class BenchCommand final : public cli::Command {
       return InvalidArgument("--case: expected offline|offline_exact|realtime|adaptive|numerics|all, got '" + case_ + "'");
     if (realtime_start_ != "warm" && realtime_start_ != "blend" && realtime_start_ != "patched")
       return InvalidArgument("--realtime-start: expected warm|blend|patched, got '" + realtime_start_ + "'");
+    if (seed_iterations_ < 0 || seed_iterations_ > 10000)
+      return InvalidArgument("--seed-iterations: must be in [0, 10000], got " + std::to_string(seed_iterations_));
+    if (settle_frames_ < 1 || settle_frames_ > 64)
+      return InvalidArgument("--settle-frames: must be in [1, 64], got " + std::to_string(settle_frames_));
+    if (!(refresh_share_ >= 0 && refresh_share_ <= 1))
+      return InvalidArgument("--refresh-share: must be in [0, 1], got " + std::to_string(refresh_share_));
     if (realtime_patch_margin_ < 0 || realtime_patch_margin_ > 64)
       return InvalidArgument("--realtime-patch-margin: must be in [0, 64] layer pixels, got " + std::to_string(realtime_patch_margin_));
     if (targets_ != "exact" && targets_ != "fast") return InvalidArgument("--targets: expected exact|fast, got '" + targets_ + "'");
@@ -210,11 +230,12 @@ class BenchCommand final : public cli::Command {
       FRO_ASSIGN_OR_RETURN(auto frames, solver::baseline::moving_object_sequence(geometry(), 1.0, 0.4, 0.10, 0.5, frames_));
       solver::baseline::RealtimeCase rc{spec, options(solver::ModelKind::kFast, 5), std::move(frames), !no_baseline_,
                                         baseline_frames_, !no_quality_, q_options, realtime_start_ != "blend",
-                                        realtime_start_ == "patched", realtime_patch_margin_};
+                                        realtime_start_ == "patched", realtime_patch_margin_, seed_iterations_};
       FRO_ASSIGN_OR_RETURN(RealtimeReport r, solver::baseline::run_realtime(rc));
       const bool q = !no_quality_;
       nlohmann::json j = {{"name", "realtime"},
                           {"start", realtime_start_},
+                          {"seed_iterations", seed_iterations_},
                           {"solves_per_s", r.solves_per_s},
                           {"iteration_solves_per_s", r.iteration_solves_per_s},
                           {"frames_timed", r.frames_timed},
@@ -223,6 +244,14 @@ class BenchCommand final : public cli::Command {
                           {"goal_met", r.solves_per_s >= 30.0},
                           {"ours", side_json(r.ours, q)}};
       if (q) j["worst_gaze_fpsnr_db"] = r.ours.quality.worst_gaze_fpsnr_db;
+      if (skip_unchanged_) {
+        j["skip_unchanged"] = {{"block_frames", r.block_frames},
+                               {"refresh_share", refresh_share_},
+                               {"settle_frames", settle_frames_},
+                               {"mean_block_row_fraction", r.mean_block_row_fraction},
+                               {"mean_block_col_fraction", r.mean_block_col_fraction}};
+        if (!r.block_refused.empty()) j["skip_unchanged"]["first_refusal"] = r.block_refused;
+      }
       if (realtime_start_ == "patched") {
         j["patch_margin_px"] = realtime_patch_margin_;
         j["mean_patched_fraction"] = r.mean_patched_fraction;
@@ -442,10 +471,13 @@ class BenchCommand final : public cli::Command {
   double prior_weight_ = 0;
   std::string realtime_start_ = "warm";
   int realtime_patch_margin_ = 2;
+  double refresh_share_ = 0.0625;
+  int settle_frames_ = 8;
+  int seed_iterations_ = 0;
   std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views", targets_ = "exact";
   std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
-  bool no_baseline_ = false, no_quality_ = false, grey_ = false;
+  bool no_baseline_ = false, no_quality_ = false, grey_ = false, skip_unchanged_ = false;
 };
 
 }  // namespace
