@@ -822,6 +822,7 @@ class FastModel final : public ForwardModel {
     // (grown by the reach), per layer.
     blk->cleared.resize(static_cast<size_t>(L));
     blk->out.resize(static_cast<size_t>(L));
+    blk->group_out.resize(G * L);
     for (std::int64_t j = 0; j < L; ++j) {
       const LayerGeometry& lg = layers_[j];
       std::vector<RowSpan> reads(static_cast<size_t>(lg.height));
@@ -842,6 +843,21 @@ class FastModel final : public ForwardModel {
       };
       blk->out[j] = grown(reach[j]);
       blk->cleared[j] = grown(0);
+      // Each group's own output: where its flipped kernel reaches its reads (as adjoint_out_ for the
+      // full product), so a focus with a small kernel does not correlate the whole union.
+      for (size_t g = 0; g < G; ++g) {
+        const size_t t = g * L + j;
+        std::vector<RowSpan>& go = blk->group_out[t];
+        go.assign(static_cast<size_t>(lg.height), RowSpan{});
+        for (int row = 0; row < lg.height; ++row)
+          for (const KernelTap& kt : kernels_[t].flipped) {
+            const int sr = row + kt.dr;
+            if (sr < 0 || sr >= lg.height) continue;
+            const RowSpan rs = blk->read[t][static_cast<size_t>(sr)];
+            const int lo = std::max(0, rs.lo - kt.dc), hi = std::min(lg.width - 1, rs.hi - kt.dc);
+            if (rs.lo <= rs.hi && lo <= hi) widen(go[static_cast<size_t>(row)], lo, hi);
+          }
+      }
       for (int row = 0; row < lg.height; ++row)
         if (blk->out[j][static_cast<size_t>(row)].lo <= blk->out[j][static_cast<size_t>(row)].hi)
           blk->out_items.push_back({static_cast<int>(j), row});
@@ -1108,13 +1124,15 @@ class FastModel final : public ForwardModel {
         const std::int64_t row_len = static_cast<std::int64_t>(lg.width) * C;
         float* xr = x + layer_offset(static_cast<int>(j)) * C + static_cast<std::int64_t>(w.row) * row_len;
         if (blk) {
-          // A group's correlation adds exactly 0 where the full product skips it, so the columns
-          // get the full product's bits.
+          // Where a group's output and the full product's differ, that group adds exactly 0 (only
+          // the block's rows splat within its reach of a block column), so the columns get the full
+          // product's bits.
           const RowSpan span = blk->out[j][static_cast<size_t>(w.row)];
           std::fill(xr + static_cast<std::int64_t>(span.lo) * C, xr + static_cast<std::int64_t>(span.hi + 1) * C, 0.f);
           for (std::int64_t g = 0; g < G; ++g) {
             const size_t t = static_cast<size_t>(g * L) + j;
-            correlate_span(sc.acc[t].data(), lg, kernels_[t].flipped, w.row, span, xr, true, C);
+            const RowSpan gs = blk->group_out[t][static_cast<size_t>(w.row)];
+            if (gs.lo <= gs.hi) correlate_span(sc.acc[t].data(), lg, kernels_[t].flipped, w.row, gs, xr, true, C);
           }
           continue;
         }
@@ -1184,6 +1202,7 @@ class FastModel final : public ForwardModel {
     // rows alone splat (a row that splats within the reach of a column sees it, so it is in the
     // block): what other rows left in the images elsewhere never reaches the block's columns.
     std::vector<std::vector<RowSpan>> cleared, out;
+    std::vector<std::vector<RowSpan>> group_out;  // [group * L + layer][layer row]: within `out`, where the group's correlation reaches
     std::vector<WorkItem> blur_items, out_items;
     std::vector<WarpItem> warp_items;
     std::int64_t kept_rows_total = 0;  // rows of y in the block

@@ -83,9 +83,9 @@ class BenchCommand final : public cli::Command {
     o.flag("--grey", &grey_, "grey (one-channel) scenes instead of colour");
     o.flag("--no-baseline", &no_baseline_, "skip the assembled-matrix baseline");
     o.flag("--no-quality", &no_quality_, "skip the quality figures (exact-model evaluation is slow)");
-    o.flag("--skip-unchanged", &skip_unchanged_,
-           "realtime: each warm frame updates only the layer pixels its changed target rows see (block-coordinate SART, "
-           "SolveOptions::skip_unchanged; with --targets fast)");
+    o.option("--skip-unchanged", &skip_unchanged_text_,
+             "realtime: on (default) | off. on: each warm frame updates only the layer pixels its changed target rows see "
+             "(block-coordinate SART, SolveOptions::skip_unchanged; needs --targets fast, else every frame says why not)");
     o.option("--seed-iterations", &seed_iterations_,
              "realtime: iterations of the (untimed) seed frame before the stream starts (default 0: the frame's own 5); "
              "a converged background, as a stream that has run for a while has");
@@ -126,9 +126,6 @@ class BenchCommand final : public cli::Command {
     o.threads = threads_;
     o.prior_weight = prior_weight_;
     o.targets = targets_ == "fast" ? solver::TargetKind::kFast : solver::TargetKind::kExact;
-    o.skip_unchanged = skip_unchanged_;
-    o.refresh_share = refresh_share_;
-    o.settle_frames = settle_frames_;
     return o;
   }
 
@@ -186,6 +183,9 @@ class BenchCommand final : public cli::Command {
       return InvalidArgument("--realtime-start: expected warm|blend|patched, got '" + realtime_start_ + "'");
     if (seed_iterations_ < 0 || seed_iterations_ > 10000)
       return InvalidArgument("--seed-iterations: must be in [0, 10000], got " + std::to_string(seed_iterations_));
+    if (skip_unchanged_text_ != "on" && skip_unchanged_text_ != "off")
+      return InvalidArgument("--skip-unchanged: expected on|off, got '" + skip_unchanged_text_ + "'");
+    skip_unchanged_ = skip_unchanged_text_ == "on";
     if (settle_frames_ < 1 || settle_frames_ > 64)
       return InvalidArgument("--settle-frames: must be in [1, 64], got " + std::to_string(settle_frames_));
     if (!(refresh_share_ >= 0 && refresh_share_ <= 1))
@@ -228,7 +228,11 @@ class BenchCommand final : public cli::Command {
       solver::ProblemSpec spec = offline_spec();
       spec.retina = {700, 350, 38.0, 19.0};
       FRO_ASSIGN_OR_RETURN(auto frames, solver::baseline::moving_object_sequence(geometry(), 1.0, 0.4, 0.10, 0.5, frames_));
-      solver::baseline::RealtimeCase rc{spec, options(solver::ModelKind::kFast, 5), std::move(frames), !no_baseline_,
+      solver::SolveOptions ro = options(solver::ModelKind::kFast, 5);
+      ro.skip_unchanged = skip_unchanged_;
+      ro.refresh_share = refresh_share_;
+      ro.settle_frames = settle_frames_;
+      solver::baseline::RealtimeCase rc{spec, ro, std::move(frames), !no_baseline_,
                                         baseline_frames_, !no_quality_, q_options, realtime_start_ != "blend",
                                         realtime_start_ == "patched", realtime_patch_margin_, seed_iterations_};
       FRO_ASSIGN_OR_RETURN(RealtimeReport r, solver::baseline::run_realtime(rc));
@@ -472,6 +476,7 @@ class BenchCommand final : public cli::Command {
   std::string realtime_start_ = "warm";
   int realtime_patch_margin_ = 2;
   double refresh_share_ = 0.0625;
+  std::string skip_unchanged_text_ = "on";
   int settle_frames_ = 8;
   int seed_iterations_ = 0;
   std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views", targets_ = "exact";
