@@ -770,13 +770,20 @@ class FastModel final : public ForwardModel {
     // 1. The columns: every layer pixel a changed row sees (its bilinear pixels, grown by the reach).
     std::vector<cv::Mat> columns(static_cast<size_t>(L)), seers(static_cast<size_t>(L));
     for (std::int64_t j = 0; j < L; ++j) columns[j] = cv::Mat::zeros(layers_[j].height, layers_[j].width, CV_8UC1);
-    for (const IndexRange& c : changed)
-      for (std::int64_t g = c.begin; g < c.end; ++g) {
-        const std::int64_t v = g / R, r = g % R;
-        const size_t f = static_cast<size_t>(family_of[static_cast<size_t>(v)]);
-        for (std::int64_t j = 0; j < L; ++j)
-          tap_box(static_cast<size_t>(j), tap_index_[(f * L + j) * R + r], [&](int row, int col) { columns[j].at<std::uint8_t>(row, col) = 1; });
-      }
+    // A tap's bilinear pixels are index, + step_x, + step_y, + both in the layer's row-major image
+    // (a continuous W x H mask): marked and tested by index.
+#pragma omp parallel for schedule(static) if (L > 1)
+    for (std::int64_t j = 0; j < L; ++j) {
+      const LayerGeometry& lg = layers_[j];
+      std::uint8_t* m = columns[j].ptr<std::uint8_t>();
+      for (const IndexRange& c : changed)
+        for (std::int64_t g = c.begin; g < c.end; ++g) {
+          const std::int64_t v = g / R, r = g % R;
+          const std::int32_t i = tap_index_[(static_cast<std::int64_t>(family_of[static_cast<size_t>(v)]) * L + j) * R + r];
+          if (i == lg.zero_index) continue;
+          m[i] = m[i + lg.step_x] = m[i + lg.step_y] = m[i + lg.step_y + lg.step_x] = 1;
+        }
+    }
     for (std::int64_t j = 0; j < L; ++j) {
       const int k = 2 * reach[j] + 1;
       const cv::Mat box = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k));
@@ -792,8 +799,12 @@ class FastModel final : public ForwardModel {
       std::vector<IndexRange>& runs = blk->family_rows[static_cast<size_t>(f)];
       for (std::int64_t r = 0; r < R; ++r) {
         bool sees = false;
-        for (std::int64_t j = 0; j < L && !sees; ++j)
-          tap_box(static_cast<size_t>(j), tap_index_[(f * L + j) * R + r], [&](int row, int col) { sees = sees || seers[j].at<std::uint8_t>(row, col); });
+        for (std::int64_t j = 0; j < L && !sees; ++j) {
+          const LayerGeometry& lg = layers_[j];
+          const std::int32_t i = tap_index_[(f * L + j) * R + r];
+          const std::uint8_t* m = seers[j].ptr<std::uint8_t>();
+          sees = i != lg.zero_index && (m[i] | m[i + lg.step_x] | m[i + lg.step_y] | m[i + lg.step_y + lg.step_x]);
+        }
         if (!sees) continue;
         if (!runs.empty() && runs.back().end == r) ++runs.back().end;
         else runs.push_back({r, r + 1});
