@@ -688,6 +688,41 @@ struct ChannelOutcome {
   Termination termination = Termination::kIterationLimit;
 };
 
+// The channels' courses through one solve's iterations: what each ran and why it stopped. A
+// converged channel stops changing while the others go on; a cancel ends all.
+struct ChannelCourses {
+  std::vector<ChannelOutcome> out;
+  std::vector<char> active;
+  int n_active;
+  explicit ChannelCourses(int C) : out(static_cast<size_t>(C)), active(static_cast<size_t>(C), 1), n_active(C) {}
+  void freeze(int c, int iterations, Termination t) {
+    out[c].iterations = iterations;
+    out[c].termination = t;
+    active[c] = 0;
+    --n_active;
+  }
+  void cancel_all(int it) {
+    for (size_t c = 0; c < active.size(); ++c)
+      if (active[c]) freeze(static_cast<int>(c), it, Termination::kCancelled);
+  }
+  // SART's iteration `it` (from 0) ended with RMS `next`: each active channel's history, and its
+  // stop when the residual's relative drop fell below `tolerance` (0: never) or it reached 0.
+  void record_sart(const std::vector<double>& next, std::vector<double>& rms, int it, double tolerance) {
+    for (size_t c = 0; c < active.size(); ++c) {
+      if (!active[c]) continue;
+      out[c].history.push_back(next[c]);
+      const bool flat = tolerance > 0 && rms[c] > 0 && (rms[c] - next[c]) / rms[c] < tolerance && next[c] <= rms[c];
+      rms[c] = next[c];
+      if (flat || rms[c] == 0) freeze(static_cast<int>(c), it + 1, Termination::kConverged);
+    }
+  }
+  // The channels still running ran `it` iterations: the iteration limit.
+  void reach_limit(int it) {
+    for (size_t c = 0; c < active.size(); ++c)
+      if (active[c]) out[c].iterations = it;
+  }
+};
+
 // SART or FISTA over all C channels at once on interleaved layers x[i * C + c]: one batched apply
 // and one batched adjoint per iteration serve every channel. Each channel keeps its own course: its
 // own prior (x0), tolerance stop (a converged channel stops changing while the others go on) and
@@ -721,15 +756,10 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   product.resize(static_cast<size_t>(rows * C));
   bool product_is_of_x = start_product_known;  // product holds P x for the current x
   grad.resize(static_cast<size_t>(cols * C));
-  std::vector<ChannelOutcome> out(static_cast<size_t>(C));
-  std::vector<char> active(static_cast<size_t>(C), 1);
-  int n_active = C;
-  auto freeze = [&](int c, int iterations, Termination t) {
-    out[c].iterations = iterations;
-    out[c].termination = t;
-    active[c] = 0;
-    --n_active;
-  };
+  ChannelCourses courses(C);
+  std::vector<ChannelOutcome>& out = courses.out;
+  const std::vector<char>& active = courses.active;
+  const int& n_active = courses.n_active;
   // residual(z, known, keep): res = W M (b - P z), SART's scaled residual, with P z computed in
   // res itself; with `keep` (the solve's last residual, z = x) computed into `product` and kept;
   // with `known` (z = x, product_is_of_x) read from `product`. Returns per channel the weighted
@@ -755,8 +785,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   if (o.solver == SolverKind::kSart) {
     for (; it < o.iterations && n_active > 0; ++it) {
       if (o.cancel && o.cancel()) {
-        for (int c = 0; c < C; ++c)
-          if (active[c]) freeze(c, it, Termination::kCancelled);
+        courses.cancel_all(it);
         break;
       }
       P.adjoint_channels(res.data(), grad.data(), C);
@@ -777,13 +806,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
           }
       }
       const std::vector<double> next = residual(x, false, /*keep=*/it + 1 == o.iterations);
-      for (int c = 0; c < C; ++c) {
-        if (!active[c]) continue;
-        out[c].history.push_back(next[c]);
-        const bool flat = o.tolerance > 0 && rms[c] > 0 && (rms[c] - next[c]) / rms[c] < o.tolerance && next[c] <= rms[c];
-        rms[c] = next[c];
-        if (flat || rms[c] == 0) freeze(c, it + 1, Termination::kConverged);
-      }
+      courses.record_sart(next, rms, it, o.tolerance);
     }
   } else {
     // FISTA on SART's weighted objective with SART's diagonal preconditioner (step lambda <= 1 is
@@ -796,8 +819,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
     std::vector<float> beta(static_cast<size_t>(C));
     for (; it < o.iterations && n_active > 0; ++it) {
       if (o.cancel && o.cancel()) {
-        for (int c = 0; c < C; ++c)
-          if (active[c]) freeze(c, it, Termination::kCancelled);
+        courses.cancel_all(it);
         break;
       }
       if (it > 0) {
@@ -807,7 +829,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
           const bool flat = o.tolerance > 0 && rms[c] > 0 && std::abs(rms[c] - ry[c]) / rms[c] < o.tolerance;
           out[c].history.push_back(ry[c]);
           rms[c] = ry[c];
-          if (flat || ry[c] == 0) freeze(c, it, Termination::kConverged);
+          if (flat || ry[c] == 0) courses.freeze(c, it, Termination::kConverged);
         }
         if (n_active == 0) break;
       }
@@ -840,8 +862,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
         if (active[c]) t[c] = tn[c];
     }
   }
-  for (int c = 0; c < C; ++c)
-    if (active[c]) out[c].iterations = it;  // the iteration limit
+  courses.reach_limit(it);
   if (o.solver == SolverKind::kFista &&
       std::any_of(out.begin(), out.end(), [](const ChannelOutcome& ch) { return ch.iterations > 0; })) {
     const std::vector<double> last = residual(x, false, /*keep=*/true);
@@ -937,23 +958,17 @@ std::vector<ChannelOutcome> iterate_block(const IterationProblem& pb, IterationB
     for (int c = 0; c < C; ++c) out[c] = std::sqrt((rest[c] + inside[c]) / pb.weight_total);
     return out;
   };
-  std::vector<ChannelOutcome> out(static_cast<size_t>(C));
-  std::vector<char> active(static_cast<size_t>(C), 1);
-  int n_active = C;
-  auto freeze = [&](int c, int iterations, Termination t) {
-    out[c].iterations = iterations;
-    out[c].termination = t;
-    active[c] = 0;
-    --n_active;
-  };
+  ChannelCourses courses(C);
+  std::vector<ChannelOutcome>& out = courses.out;
+  const std::vector<char>& active = courses.active;
+  const int& n_active = courses.n_active;
   std::vector<double> rms = rms_with(residual_sums(row_pieces));
   for (int c = 0; c < C; ++c) out[c].history.push_back(rms[c]);
   const std::int64_t n_col_pieces = static_cast<std::int64_t>(col_pieces.size());
   int it = 0;
   for (; it < o.iterations && n_active > 0; ++it) {
     if (o.cancel && o.cancel()) {
-      for (int c = 0; c < C; ++c)
-        if (active[c]) freeze(c, it, Termination::kCancelled);
+      courses.cancel_all(it);
       break;
     }
     P.adjoint_block(blk, res.data(), grad.data(), C);
@@ -974,16 +989,9 @@ std::vector<ChannelOutcome> iterate_block(const IterationProblem& pb, IterationB
     }
     P.apply_block(blk, x.data(), product.data(), C);
     const std::vector<double> next = rms_with(residual_sums(row_pieces));
-    for (int c = 0; c < C; ++c) {
-      if (!active[c]) continue;
-      out[c].history.push_back(next[c]);
-      const bool flat = o.tolerance > 0 && rms[c] > 0 && (rms[c] - next[c]) / rms[c] < o.tolerance && next[c] <= rms[c];
-      rms[c] = next[c];
-      if (flat || rms[c] == 0) freeze(c, it + 1, Termination::kConverged);
-    }
+    courses.record_sart(next, rms, it, o.tolerance);
   }
-  for (int c = 0; c < C; ++c)
-    if (active[c]) out[c].iterations = it;
+  courses.reach_limit(it);
   buf.x_of_product = x;  // product is P x on every row, whatever ended the solve
   buf.product_channels = C;
   return out;

@@ -253,16 +253,29 @@ TEST(SolveTest, RefusesABadMinRowWeightNamingIt) {
   }
 }
 
-TEST(SolveTest, AStreamOfFastTargetsSolvesAsFreshSolversDoAndRendersOnlyTheChangedTiles) {
-  baseline::SceneGeometry g{64, 32, {38.0, 19.0}, false, 2};
-  auto frames = baseline::moving_object_sequence(g, 1.0, 0.4, 0.05, 1.0, 4);
-  ASSERT_TRUE(frames.ok()) << frames.status().to_string();
+// A small stream: an object moving over a textured plane for 4 frames, seen with step weights
+// through the fast model with fast targets.
+Result<std::vector<Scene>> moving_object_frames() {
+  return baseline::moving_object_sequence(baseline::SceneGeometry{64, 32, {38.0, 19.0}, false, 2}, 1.0, 0.4, 0.05, 1.0, 4);
+}
+ProblemSpec stream_spec() {
   ProblemSpec spec = small_spec();
   spec.weights = WeightKind::kStep;
   spec.weight_params.fovea_half_angle_deg = 8;
+  return spec;
+}
+SolveOptions stream_options() {
   SolveOptions o = quick(3);
   o.model = ModelKind::kFast;
   o.targets = TargetKind::kFast;
+  return o;
+}
+
+TEST(SolveTest, AStreamOfFastTargetsSolvesAsFreshSolversDoAndRendersOnlyTheChangedTiles) {
+  auto frames = moving_object_frames();
+  ASSERT_TRUE(frames.ok()) << frames.status().to_string();
+  const ProblemSpec spec = stream_spec();
+  const SolveOptions o = stream_options();
   auto stream = Solver::create(spec, o);
   ASSERT_TRUE(stream.ok()) << stream.status().to_string();
   std::vector<cv::Mat> warm;
@@ -286,15 +299,10 @@ TEST(SolveTest, AStreamOfFastTargetsSolvesAsFreshSolversDoAndRendersOnlyTheChang
 // does not change keeps the start's bits; with every row refreshed the block is the whole problem
 // and the layers are the plain stream's, bit for bit; a solve that can't take a block says why.
 TEST(SolveTest, SkipUnchangedUpdatesOnlyTheBlockAndIsThePlainStreamWhenTheBlockIsEverything) {
-  baseline::SceneGeometry g{64, 32, {38.0, 19.0}, false, 2};
-  auto frames = baseline::moving_object_sequence(g, 1.0, 0.4, 0.05, 1.0, 4);
+  auto frames = moving_object_frames();
   ASSERT_TRUE(frames.ok()) << frames.status().to_string();
-  ProblemSpec spec = small_spec();
-  spec.weights = WeightKind::kStep;
-  spec.weight_params.fovea_half_angle_deg = 8;
-  SolveOptions o = quick(3);
-  o.model = ModelKind::kFast;
-  o.targets = TargetKind::kFast;
+  const ProblemSpec spec = stream_spec();
+  const SolveOptions o = stream_options();
   SolveOptions skip = o;
   skip.skip_unchanged = true;
   skip.settle_frames = 1;
