@@ -17,7 +17,8 @@
 //   streaming      an unchanged frame is not solved again (AdaptiveStream); with fast targets
 //                  neither is a changed frame whose targets did not change (no view's kept rows
 //                  see the change), found by re-rendering only the tiles the change can reach
-//                  (detail::FastTargetRenderer)
+//                  (detail::FastTargetRenderer); with SolveOptions::skip_unchanged a warm frame's
+//                  solve updates only the layer pixels its changed rows see (block-coordinate SART)
 //
 // What the solver's API cannot express yet is reported in `AdaptivePlan::limits`, with the hook it
 // needs (per-view kept rows for tile skipping).
