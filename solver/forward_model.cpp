@@ -793,6 +793,7 @@ class FastModel final : public ForwardModel {
     }
     // 2. The rows: per family, every row one of whose bilinear pixels is a seer on some layer.
     auto blk = std::make_unique<FastBlock>();
+    blk->owner = this;
     blk->family_rows.resize(F);
 #pragma omp parallel for schedule(dynamic) if (R * static_cast<std::int64_t>(F) > 32768)
     for (std::int64_t f = 0; f < static_cast<std::int64_t>(F); ++f) {
@@ -900,12 +901,12 @@ class FastModel final : public ForwardModel {
   }
   void apply_block(const ProblemBlock& block, const float* x, float* y, int C) const override {
     const auto* b = dynamic_cast<const FastBlock*>(&block);
-    if (!b || C > kMaxBatchChannels) return ForwardModel::apply_block(block, x, y, C);
+    if (!b || b->owner != this || C > kMaxBatchChannels) return ForwardModel::apply_block(block, x, y, C);
     apply_over(x, y, C, b);
   }
   void adjoint_block(const ProblemBlock& block, const float* y, float* x, int C) const override {
     const auto* b = dynamic_cast<const FastBlock*>(&block);
-    if (!b || C > kMaxBatchChannels) return ForwardModel::adjoint_block(block, y, x, C);
+    if (!b || b->owner != this || C > kMaxBatchChannels) return ForwardModel::adjoint_block(block, y, x, C);
     adjoint_over(y, x, C, b);
   }
 
@@ -1217,6 +1218,7 @@ class FastModel final : public ForwardModel {
     std::vector<WorkItem> blur_items, out_items;
     std::vector<WarpItem> warp_items;
     std::int64_t kept_rows_total = 0;  // rows of y in the block
+    const FastModel* owner = nullptr;   // the model whose taps and spans these are
   };
   // A float image left uninitialised: the blurred layers are written on their touched spans before
   // any warp reads them (the spans hold every bilinear neighbour a tap reads), so only the padding

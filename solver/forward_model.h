@@ -74,7 +74,8 @@ struct IndexRange {
 // columns. Because `rows` holds every such row, P^T restricted to `rows` is exact on `columns`, and
 // an update of `columns` changes P x on `rows` only: everything else of the problem is skipped, and
 // what is computed is the block-coordinate method itself, not an approximation of it. Made by
-// ForwardModel::make_block; a model keeps its own data for the block's products in a subclass.
+// ForwardModel::make_block; a model keeps its own data for the block's products in a subclass (a
+// block made by another model goes through the generic products: whole products, kept on the block).
 class ProblemBlock {
  public:
   virtual ~ProblemBlock() = default;

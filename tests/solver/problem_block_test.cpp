@@ -137,6 +137,22 @@ TEST(ProblemBlockTest, FastBlockProductsAreTheFullProductsOnTheBlockStepWeights)
   expect_block_facts(**P, a_few_changed_rows(**P), 3);
 }
 
+TEST(ProblemBlockTest, ABlockOfAnotherModelGoesThroughTheWholeProducts) {
+  const ModelSetup a = block_setup(96, 48, 64, 32, false);
+  ModelSetup b = a;  // the same sizes, other gazes: other taps and spans
+  for (View& v : b.views) v = eye_view(optics::ViewerModel::paper_eye(), {v.gaze.theta_x_deg * 0.5, 0}, v.focus_d, 3);
+  auto Pa = make_forward_model(ModelKind::kFast, a), Pb = make_forward_model(ModelKind::kFast, b);
+  ASSERT_TRUE(Pa.ok() && Pb.ok());
+  auto block = (*Pa)->make_block(a_few_changed_rows(**Pa));
+  ASSERT_TRUE(block.ok());
+  const std::vector<float> x = random_vector(static_cast<size_t>((*Pb)->cols()), 31);
+  std::vector<float> full(static_cast<size_t>((*Pb)->rows())), part(full.size(), -7.f);
+  (*Pb)->apply(x.data(), full.data());
+  (*Pb)->apply_block(**block, x.data(), part.data(), 1);
+  for (const IndexRange& r : (*block)->rows)
+    for (std::int64_t i = r.begin; i < r.end; ++i) ASSERT_TRUE(same_bits(part[i], full[i])) << "row " << i;
+}
+
 TEST(ProblemBlockTest, NoChangedRowsMakeAnEmptyBlock) {
   auto P = make_forward_model(ModelKind::kFast, block_setup(96, 48, 64, 32, false));
   ASSERT_TRUE(P.ok());
