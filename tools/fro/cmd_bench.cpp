@@ -185,7 +185,6 @@ class BenchCommand final : public cli::Command {
       return InvalidArgument("--seed-iterations: must be in [0, 10000], got " + std::to_string(seed_iterations_));
     if (skip_unchanged_text_ != "on" && skip_unchanged_text_ != "off")
       return InvalidArgument("--skip-unchanged: expected on|off, got '" + skip_unchanged_text_ + "'");
-    skip_unchanged_ = skip_unchanged_text_ == "on";
     if (settle_frames_ < 1 || settle_frames_ > 64)
       return InvalidArgument("--settle-frames: must be in [1, 64], got " + std::to_string(settle_frames_));
     if (!(refresh_share_ >= 0 && refresh_share_ <= 1))
@@ -229,7 +228,7 @@ class BenchCommand final : public cli::Command {
       spec.retina = {700, 350, 38.0, 19.0};
       FRO_ASSIGN_OR_RETURN(auto frames, solver::baseline::moving_object_sequence(geometry(), 1.0, 0.4, 0.10, 0.5, frames_));
       solver::SolveOptions ro = options(solver::ModelKind::kFast, 5);
-      ro.skip_unchanged = skip_unchanged_;
+      ro.skip_unchanged = skip_unchanged_text_ == "on";
       ro.refresh_share = refresh_share_;
       ro.settle_frames = settle_frames_;
       solver::baseline::RealtimeCase rc{spec, ro, std::move(frames), !no_baseline_,
@@ -248,7 +247,7 @@ class BenchCommand final : public cli::Command {
                           {"goal_met", r.solves_per_s >= 30.0},
                           {"ours", side_json(r.ours, q)}};
       if (q) j["worst_gaze_fpsnr_db"] = r.ours.quality.worst_gaze_fpsnr_db;
-      if (skip_unchanged_) {
+      if (ro.skip_unchanged) {
         j["skip_unchanged"] = {{"block_frames", r.block_frames},
                                {"refresh_share", refresh_share_},
                                {"settle_frames", settle_frames_},
@@ -482,7 +481,7 @@ class BenchCommand final : public cli::Command {
   std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views", targets_ = "exact";
   std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
-  bool no_baseline_ = false, no_quality_ = false, grey_ = false, skip_unchanged_ = false;
+  bool no_baseline_ = false, no_quality_ = false, grey_ = false;
 };
 
 }  // namespace
