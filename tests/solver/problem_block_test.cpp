@@ -145,10 +145,12 @@ TEST(ProblemBlockTest, ABlockOfAnotherModelGoesThroughTheWholeProducts) {
   ASSERT_TRUE(Pa.ok() && Pb.ok());
   auto block = (*Pa)->make_block(a_few_changed_rows(**Pa));
   ASSERT_TRUE(block.ok());
-  const std::vector<float> x = random_vector(static_cast<size_t>((*Pb)->cols()), 31);
+  const std::vector<float> x = random_vector(static_cast<size_t>((*Pb)->cols()), 31), other = random_vector(x.size(), 32);
   std::vector<float> full(static_cast<size_t>((*Pb)->rows())), part(full.size(), -7.f);
-  (*Pb)->apply(x.data(), full.data());
+  // First a product of something else, so that what the model's scratch holds is not x's.
+  (*Pb)->apply(other.data(), full.data());
   (*Pb)->apply_block(**block, x.data(), part.data(), 1);
+  (*Pb)->apply(x.data(), full.data());
   for (const IndexRange& r : (*block)->rows)
     for (std::int64_t i = r.begin; i < r.end; ++i) ASSERT_TRUE(same_bits(part[i], full[i])) << "row " << i;
 }
