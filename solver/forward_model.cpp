@@ -111,14 +111,9 @@ void ForwardModel::adjoint_channels(const float* y, float* x, int C) const {
   }
 }
 
-std::int64_t ProblemBlock::row_count() const {
+std::int64_t range_count(const std::vector<IndexRange>& ranges) {
   std::int64_t n = 0;
-  for (const IndexRange& r : rows) n += r.end - r.begin;
-  return n;
-}
-std::int64_t ProblemBlock::column_count() const {
-  std::int64_t n = 0;
-  for (const IndexRange& r : columns) n += r.end - r.begin;
+  for (const IndexRange& r : ranges) n += r.end - r.begin;
   return n;
 }
 

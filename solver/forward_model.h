@@ -67,6 +67,8 @@ Status validate(const ModelSetup& setup);
 struct IndexRange {
   std::int64_t begin = 0, end = 0;
 };
+// The indices a list of disjoint ranges holds.
+std::int64_t range_count(const std::vector<IndexRange>& ranges);
 
 // A block of the problem for block-coordinate updates (issue 4: "when streaming, unchanged tiles are
 // skipped"). When a stream's targets change on a few rows, a solve may update only `columns`, the
@@ -81,8 +83,8 @@ class ProblemBlock {
   virtual ~ProblemBlock() = default;
   std::vector<IndexRange> rows;     // of y, ascending and disjoint
   std::vector<IndexRange> columns;  // of x, ascending and disjoint
-  std::int64_t row_count() const;
-  std::int64_t column_count() const;
+  std::int64_t row_count() const { return range_count(rows); }
+  std::int64_t column_count() const { return range_count(columns); }
 };
 
 class ForwardModel {

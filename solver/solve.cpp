@@ -647,25 +647,60 @@ void copy_clamped_layers(const std::vector<cv::Mat>& layers, int C, float* x) {
   }
 }
 
+// Ranges cut into pieces of at most `piece` indices, in order: the units of the block's parallel
+// passes (fixed by the block, so sums over them have the same bits for any thread count).
+std::vector<IndexRange> pieces_of(const std::vector<IndexRange>& ranges, std::int64_t piece) {
+  std::vector<IndexRange> out;
+  for (const IndexRange& r : ranges)
+    for (std::int64_t i = r.begin; i < r.end; i += piece) out.push_back({i, std::min(r.end, i + piece)});
+  return out;
+}
+
+// [0, n) less the ascending, disjoint `ranges`.
+std::vector<IndexRange> complement_of(const std::vector<IndexRange>& ranges, std::int64_t n) {
+  std::vector<IndexRange> out;
+  std::int64_t at = 0;
+  for (const IndexRange& r : ranges) {
+    if (r.begin > at) out.push_back({at, r.begin});
+    at = r.end;
+  }
+  if (at < n) out.push_back({at, n});
+  return out;
+}
+
+// ordered_sums over pieces: term(i0, i1, acc) per piece, added in piece order.
+template <int kC, typename Term>
+std::vector<double> ordered_piece_sums(const std::vector<IndexRange>& pieces, int C, Term&& term) {
+  const int nc = kC > 0 ? kC : C;
+  const std::int64_t n = static_cast<std::int64_t>(pieces.size());
+  std::vector<double> partial(static_cast<size_t>(n * nc), 0.0);
+#pragma omp parallel for schedule(static) if (range_count(pieces) > 32768)
+  for (std::int64_t k = 0; k < n; ++k) term(pieces[static_cast<size_t>(k)].begin, pieces[static_cast<size_t>(k)].end, partial.data() + k * nc);
+  std::vector<double> total(static_cast<size_t>(nc), 0.0);
+  for (std::int64_t k = 0; k < n; ++k)
+    for (int c = 0; c < nc; ++c) total[c] += partial[static_cast<size_t>(k * nc + c)];
+  return total;
+}
+
 // Sums over i in [0, n) for each of C channels: term(i0, i1, acc) adds the channels' shares of
 // [i0, i1) to acc[c]; the range is cut in fixed chunks added in chunk order, so the bits are the
 // same whatever the thread count (an OpenMP reduction adds the threads' partial sums in the order
 // they arrive).
 template <int kC, typename Term>
 std::vector<double> ordered_sums(std::int64_t n, int C, Term&& term) {
-  const int nc = kC > 0 ? kC : C;
-  constexpr std::int64_t kChunk = 16384;
-  const std::int64_t chunks = (n + kChunk - 1) / kChunk;
-  std::vector<double> partial(static_cast<size_t>(chunks * nc), 0.0);
-#pragma omp parallel for schedule(static) if (n > 32768)
-  for (std::int64_t k = 0; k < chunks; ++k) {
-    double* acc = partial.data() + k * nc;
-    term(k * kChunk, std::min(n, (k + 1) * kChunk), acc);
-  }
-  std::vector<double> total(static_cast<size_t>(nc), 0.0);
-  for (std::int64_t k = 0; k < chunks; ++k)
-    for (int c = 0; c < nc; ++c) total[c] += partial[static_cast<size_t>(k * nc + c)];
-  return total;
+  return ordered_piece_sums<kC>(pieces_of({{0, n}}, 16384), C, std::forward<Term>(term));
+}
+
+// sart_step for the channels still active (the others have converged and stay as they are).
+void sart_step_active(int C, std::int64_t i0, std::int64_t i1, const std::vector<char>& active, const float* grad, const float* col_step,
+                      float lambda, float mu, const float* x0, float* x) {
+  for (std::int64_t i = i0; i < i1; ++i)
+    for (int c = 0; c < C; ++c) {
+      const std::int64_t e = i * C + c;
+      if (!active[c]) continue;
+      const float d = mu > 0 ? (grad[e] + mu * (x0[e] - x[e])) * col_step[i] : grad[e] * col_step[i];
+      x[e] = std::clamp(x[e] + lambda * d, 0.f, 1.f);
+    }
 }
 
 // What the iterations of one solve read: the model, the targets and SART's scalings.
@@ -800,10 +835,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
       } else {  // some channels have converged and stay as they are
 #pragma omp parallel for if (cols > 32768)
         for (std::int64_t i = 0; i < cols; ++i)
-          for (int c = 0; c < C; ++c) {
-            const std::int64_t e = i * C + c;
-            if (active[c]) x[e] = std::clamp(x[e] + lambda * direction(e, i, x), 0.f, 1.f);
-          }
+          sart_step_active(C, i, i + 1, active, grad.data(), ics, lambda, mu, mu > 0 ? x0.data() : nullptr, x.data());
       }
       const std::vector<double> next = residual(x, false, /*keep=*/it + 1 == o.iterations);
       courses.record_sart(next, rms, it, o.tolerance);
@@ -877,47 +909,6 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   }
   return out;
 }
-// Ranges cut into pieces of at most `piece` indices, in order: the units of the block's parallel
-// passes (fixed by the block, so sums over them have the same bits for any thread count).
-std::vector<IndexRange> pieces_of(const std::vector<IndexRange>& ranges, std::int64_t piece) {
-  std::vector<IndexRange> out;
-  for (const IndexRange& r : ranges)
-    for (std::int64_t i = r.begin; i < r.end; i += piece) out.push_back({i, std::min(r.end, i + piece)});
-  return out;
-}
-
-// [0, n) less the ascending, disjoint `ranges`.
-std::vector<IndexRange> complement_of(const std::vector<IndexRange>& ranges, std::int64_t n) {
-  std::vector<IndexRange> out;
-  std::int64_t at = 0;
-  for (const IndexRange& r : ranges) {
-    if (r.begin > at) out.push_back({at, r.begin});
-    at = r.end;
-  }
-  if (at < n) out.push_back({at, n});
-  return out;
-}
-
-std::int64_t count_of(const std::vector<IndexRange>& ranges) {
-  std::int64_t n = 0;
-  for (const IndexRange& r : ranges) n += r.end - r.begin;
-  return n;
-}
-
-// ordered_sums over pieces: term(i0, i1, acc) per piece, added in piece order.
-template <int kC, typename Term>
-std::vector<double> ordered_piece_sums(const std::vector<IndexRange>& pieces, int C, Term&& term) {
-  const int nc = kC > 0 ? kC : C;
-  const std::int64_t n = static_cast<std::int64_t>(pieces.size());
-  std::vector<double> partial(static_cast<size_t>(n * nc), 0.0);
-#pragma omp parallel for schedule(static) if (count_of(pieces) > 32768)
-  for (std::int64_t k = 0; k < n; ++k) term(pieces[static_cast<size_t>(k)].begin, pieces[static_cast<size_t>(k)].end, partial.data() + k * nc);
-  std::vector<double> total(static_cast<size_t>(nc), 0.0);
-  for (std::int64_t k = 0; k < n; ++k)
-    for (int c = 0; c < nc; ++c) total[c] += partial[static_cast<size_t>(k * nc + c)];
-  return total;
-}
-
 // Block-coordinate SART (SolveOptions::skip_unchanged) over all C channels: x changes on the
 // block's columns only, so P x changes on the block's rows only. `product` holds P x on every row
 // throughout (kept from the previous solve, or computed once), the rows outside the block keep the
@@ -946,7 +937,7 @@ std::vector<ChannelOutcome> iterate_block(const IterationProblem& pb, IterationB
   if (!start_product_known) P.apply_channels(x.data(), product.data(), C);
   const std::vector<IndexRange> row_pieces = pieces_of(blk.rows, 16384), col_pieces = pieces_of(blk.columns, 8192),
                                 rest_pieces = pieces_of(complement_of(blk.rows, rows), 16384);
-  const std::int64_t block_cols = count_of(blk.columns);
+  const std::int64_t block_cols = range_count(blk.columns);
   auto residual_sums = [&](const std::vector<IndexRange>& pieces) {
     return ordered_piece_sums<kC>(pieces, C, [&](std::int64_t i0, std::int64_t i1, double* a) {
       detail::scaled_residual(C, i0, i1, pb.targets, pb.row_weights, pb.row_scales, product.data(), res.data(), a);
@@ -979,13 +970,7 @@ std::vector<ChannelOutcome> iterate_block(const IterationProblem& pb, IterationB
         detail::sart_step(C, p.begin, p.end, grad.data(), ics, lambda, mu, mu > 0 ? x0.data() : nullptr, x.data());
         continue;
       }
-      for (std::int64_t i = p.begin; i < p.end; ++i)  // some channels have converged and stay as they are
-        for (int c = 0; c < C; ++c) {
-          const std::int64_t e = i * C + c;
-          if (!active[c]) continue;
-          const float d = mu > 0 ? (grad[e] + mu * (x0[e] - x[e])) * ics[i] : grad[e] * ics[i];
-          x[e] = std::clamp(x[e] + lambda * d, 0.f, 1.f);
-        }
+      sart_step_active(C, p.begin, p.end, active, grad.data(), ics, lambda, mu, mu > 0 ? x0.data() : nullptr, x.data());
     }
     P.apply_block(blk, x.data(), product.data(), C);
     const std::vector<double> next = rms_with(residual_sums(row_pieces));
