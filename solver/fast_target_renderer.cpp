@@ -109,6 +109,13 @@ FastTargetRenderer::~FastTargetRenderer() = default;
 
 FastTargetRenderer::FastTargetRenderer(FastTargetGeometry geometry, bool track_changes)
     : geometry_(std::move(geometry)), track_changes_(track_changes) {
+  // A scene plane is one layer of its own, seen with the view's finest sampling (scene_samples, as
+  // the traced targets): per-layer samples of the rig's stack (View::layer_samples) don't apply.
+  for (View& v : geometry_.views)
+    if (!v.layer_samples.empty()) {
+      v.samples = scene_samples(v);
+      v.layer_samples.clear();
+    }
   pixels_ = geometry_.pixels.empty() ? all_pixels(geometry_.retina) : geometry_.pixels;
   for (size_t v = 0; v < geometry_.views.size(); ++v) {
     size_t f = 0;

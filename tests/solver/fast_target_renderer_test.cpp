@@ -95,6 +95,32 @@ TEST(FastTargetRenderer, EveryFrameOfAMovingObjectEqualsAFullRender) {
   }
 }
 
+// Views with per-layer pupil samples (adaptive plans; View::layer_samples of a two-layer stack):
+// a scene plane is a layer of its own, so its targets take the view's finest sampling, as a view
+// without per-layer samples at that count gives (this failed: "layer_samples has 2 entries for 1
+// layers").
+TEST(FastTargetRenderer, ViewsWithPerLayerSamplesRenderWithTheirFinestSampling) {
+  FastTargetGeometry per_layer = geometry(true), finest = geometry(true);
+  const optics::ViewerModel eye;
+  const FastTargetGeometry plain = geometry(true);
+  for (size_t v = 0; v < per_layer.views.size(); ++v) {
+    const View& base = plain.views[v];
+    per_layer.views[v] = eye_view(eye, base.gaze, base.focus_d, std::vector<int>{2, 5});
+    finest.views[v] = eye_view(eye, base.gaze, base.focus_d, 5);
+    ASSERT_EQ(per_layer.views[v].layer_samples.size(), 2u);
+  }
+  auto frames = baseline::moving_object_sequence(small_scene_geometry(false), 1.0, 0.4, 0.10, 1.0, 2);
+  ASSERT_TRUE(frames.ok()) << frames.status().message();
+  EXPECT_TRUE(same_bits(full_render(frames->front(), per_layer, 3), full_render(frames->front(), finest, 3)));
+  auto r = make_renderer(per_layer);
+  ASSERT_TRUE(r);
+  for (const Scene& frame : *frames) {
+    auto rep = r->render(frame, 3);
+    ASSERT_TRUE(rep.ok()) << rep.status().message();
+    EXPECT_TRUE(same_bits(r->targets(), full_render(frame, finest, 3)));
+  }
+}
+
 TEST(FastTargetRenderer, AnIdenticalFrameRendersNothing) {
   const FastTargetGeometry g = geometry(false);
   auto frames = baseline::moving_object_sequence(small_scene_geometry(false), 1.0, 0.4, 0.10, 1.0, 1);
