@@ -155,6 +155,7 @@ nlohmann::json AdaptivePlan::to_json() const {
           {"candidate_gazes_deg", cg},
           {"gazes_deg", gz},
           {"channels", channels},
+          {"skip_empty_tiles", options.skip_empty},
           {"min_row_weight", min_row_weight},
           {"dropped_weight_share", dropped_weight_share},
           {"full_rows", full_rows},
@@ -283,9 +284,11 @@ Result<AdaptivePlan> plan_adaptive(const Scene& scene, const ProblemSpec& spec, 
     plan.gazes = spec.gazes;
   }
   plan.spec.gazes = plan.gazes;
-  if (plan.histogram.covered < 0.999)
+  // Empty tiles inside a view: a block of the lit rows, where the solve can take one.
+  plan.options.skip_empty = o.skip_empty_tiles;
+  if (plan.histogram.covered < 0.999 && o.skip_empty_tiles && (options.model != ModelKind::kFast || options.solver != SolverKind::kSart))
     plan.limits.push_back("empty tiles: only whole views whose fovea is empty are skipped; skipping empty tiles inside a view needs "
-                          "per-view kept rows in ModelSetup (kept_rows is shared by every view) and a target mask in Solver::solve");
+                          "block products (ForwardModel::make_block), which only the fast model has, and SART");
   // Rows: with acuity weights, the lightest rows leave the solve while they carry little of the weight.
   plan.min_row_weight = spec.weight_params.min_row_weight;
   if (spec.weights == WeightKind::kAcuity) {

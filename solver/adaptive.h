@@ -13,6 +13,10 @@
 //                  max_dropped_weight_share of a view's weight (WeightParams::min_row_weight)
 //   empty views    a gaze whose fovea (step weights) sees no content at any focus is skipped: its
 //                  rows would only ask for black where the start is already black
+//   empty tiles    inside a view, the rows whose target is black (and stays black from the start)
+//                  are left out of the solve: only the layer pixels the lit rows see are updated,
+//                  from the rows that see them (SolveOptions::skip_empty, lossless; SART with the
+//                  fast model, the one with block products)
 //   channels       one for a grey scene
 //   streaming      an unchanged frame is not solved again (AdaptiveStream); with fast targets
 //                  neither is a changed frame whose targets did not change (no view's kept rows
@@ -21,7 +25,7 @@
 //                  solve updates only the layer pixels its changed rows see (block-coordinate SART)
 //
 // What the solver's API cannot express yet is reported in `AdaptivePlan::limits`, with the hook it
-// needs (per-view kept rows for tile skipping).
+// needs (block products of the exact model, for its empty tiles).
 #pragma once
 
 #include <cstdint>
@@ -44,6 +48,9 @@ struct AdaptiveOptions {
   bool select_focal_depths = true;
   bool select_pupil_samples = true;
   bool skip_empty_views = true;
+  // Empty tiles inside a view: the solve updates only the layer pixels the lit rows see
+  // (SolveOptions::skip_empty; lossless, and taken by SART with the fast model only).
+  bool skip_empty_tiles = true;
   // A focal depth is kept when at least this fraction of the visible scene lies in its cell.
   double min_depth_fraction = 0.02;
   // Pupil samples per side N >= samples_per_blur_px * (blur diameter in layer pixels), at least

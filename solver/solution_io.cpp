@@ -64,6 +64,7 @@ nlohmann::json to_json(const SolveSummary& s) {
   // Only a solve asked to skip unchanged tiles says what it did.
   if (s.block_update || !s.block_refused.empty()) {
     j["block_update"] = s.block_update;
+    if (s.block_update) j["block_from"] = s.block_from;
     j["block_rows"] = s.block_rows;
     j["block_cols"] = s.block_cols;
     if (!s.block_refused.empty()) j["block_refused"] = s.block_refused;
@@ -77,6 +78,7 @@ nlohmann::json solution_json(const ProblemSpec& spec, const SolveOptions& o, con
       {"targets", to_string(o.targets)}, {"iterations", o.iterations},   {"relaxation", o.relaxation},
       {"prior_weight", o.prior_weight},  {"tolerance", o.tolerance},
       {"start", to_string(o.start)},     {"lfs_views_per_side", o.lfs_views_per_side}, {"eyebox_m", o.eyebox_m},
+      {"skip_empty", o.skip_empty},
   };
   return {{"class", "SOLUTION"}, {"problem", to_json(spec)}, {"settings", settings}, {"summary", to_json(summary)}};
 }

@@ -713,7 +713,7 @@ struct IterationProblem {
   const float* col_steps = nullptr;
   double weight_total = 1;
   const SolveOptions* options = nullptr;
-  const ProblemBlock* block = nullptr;  // skip_unchanged: the block the iterations update (iterate_block)
+  const ProblemBlock* block = nullptr;  // skip_unchanged / skip_empty: the block the iterations update (iterate_block)
 };
 
 // One channel's course through the iterations.
@@ -909,7 +909,36 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   }
   return out;
 }
-// Block-coordinate SART (SolveOptions::skip_unchanged) over all C channels: x changes on the
+// skip_empty: a block of lit rows is refused when it holds more than this share of the rows. Why:
+// the block frame's own costs (make_block, the outside rows' residual) then outweigh what it saves.
+constexpr double kMaxEmptyBlockRowShare = 0.85;
+
+// The rows whose target (planar, targets[c * rows + r]) or product (interleaved, product[r * C + c])
+// is non-zero in some channel, as ascending disjoint ranges.
+std::vector<IndexRange> lit_rows(const float* targets, const float* product, std::int64_t rows, int C) {
+  const std::vector<IndexRange> pieces = pieces_of({IndexRange{0, rows}}, 16384);
+  std::vector<std::vector<IndexRange>> found(pieces.size());
+#pragma omp parallel for schedule(static) if (rows > 32768)
+  for (std::int64_t k = 0; k < static_cast<std::int64_t>(pieces.size()); ++k) {
+    std::vector<IndexRange>& runs = found[static_cast<size_t>(k)];
+    for (std::int64_t r = pieces[static_cast<size_t>(k)].begin; r < pieces[static_cast<size_t>(k)].end; ++r) {
+      bool lit = false;
+      for (int c = 0; c < C && !lit; ++c) lit = targets[static_cast<size_t>(c) * rows + r] != 0.f || product[r * C + c] != 0.f;
+      if (!lit) continue;
+      if (!runs.empty() && runs.back().end == r) ++runs.back().end;
+      else runs.push_back({r, r + 1});
+    }
+  }
+  std::vector<IndexRange> out;
+  for (const auto& runs : found)
+    for (const IndexRange& run : runs) {
+      if (!out.empty() && out.back().end == run.begin) out.back().end = run.end;
+      else out.push_back(run);
+    }
+  return out;
+}
+
+// Block-coordinate SART (SolveOptions::skip_unchanged, skip_empty) over all C channels: x changes on the
 // block's columns only, so P x changes on the block's rows only. `product` holds P x on every row
 // throughout (kept from the previous solve, or computed once), the rows outside the block keep the
 // start's residual (summed once, for the reported RMS over every row), and each iteration takes one
@@ -1139,9 +1168,47 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     else if (!targets_full_reason.empty()) sum.block_refused = targets_full_reason;
     else {
       Result<std::unique_ptr<ProblemBlock>> made = P.make_block(im.block_rows(im.fast_targets->rendered_rows(), R, P.num_views(), o));
-      if (made.ok()) block = std::move(*made);
+      if (made.ok()) block = std::move(*made), sum.block_from = "changed rows";
       else sum.block_refused = made.status().message();
     }
+  }
+  // skip_empty: the block of what the lit rows see (SolveOptions::skip_empty says why the layers are
+  // the full solve's), when skip_unchanged took none.
+  bool start_product_made_here = false;
+  if (o.skip_empty && !block) {
+    std::string refused;
+    if (o.solver != SolverKind::kSart) {
+      refused = "the solver is " + to_string(o.solver) + " (block updates are SART's)";
+    } else {
+      const bool known = buf.product_channels == C && buf.product.size() == static_cast<size_t>(rows * C) && buf.x_of_product == x;
+      if (!known) {
+        // The start's product: which rows it lights, and the iterations' first product (kept).
+        buf.product.resize(static_cast<size_t>(rows * C));
+        P.apply_channels(x.data(), buf.product.data(), C);
+        buf.x_of_product = x;
+        buf.product_channels = C;
+        start_product_made_here = true;
+      }
+      const std::vector<IndexRange> lit = lit_rows(targets.data(), buf.product.data(), rows, C);
+      const std::int64_t n_lit = range_count(lit);
+      if (n_lit == rows) {
+        refused = "every row is lit (a target or the start's product is non-zero on every row)";
+      } else {
+        Result<std::unique_ptr<ProblemBlock>> made = P.make_block(lit);
+        if (!made.ok()) {
+          refused = made.status().message();
+        } else if (static_cast<double>((*made)->row_count()) > kMaxEmptyBlockRowShare * static_cast<double>(rows)) {
+          refused = "the lit rows' block holds " + std::to_string((*made)->row_count()) + " of the " + std::to_string(rows) +
+                    " rows (more than " + std::to_string(static_cast<int>(kMaxEmptyBlockRowShare * 100)) + " %)";
+        } else {
+          block = std::move(*made);
+          sum.block_from = "lit rows";
+        }
+      }
+    }
+    // skip_unchanged's reason stays first when it refused too.
+    if (!block) sum.block_refused = sum.block_refused.empty() ? refused : sum.block_refused + "; skip_empty: " + refused;
+    else sum.block_refused.clear();
   }
   IterationProblem pb;
   pb.block = block.get();
@@ -1171,7 +1238,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     if (ch.termination == Termination::kCancelled) termination = Termination::kCancelled;
   sum.iterations = iterations_run;
   sum.termination = termination;
-  sum.start_product_reused = buf.start_product_reused;
+  sum.start_product_reused = buf.start_product_reused && !start_product_made_here;
   sum.solve_s = now_s() - t_iter;
   sum.time_s = im.setup_s + targets_before_s + (now_s() - t0);
   result.layers = std::move(layers);

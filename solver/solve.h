@@ -85,6 +85,17 @@ struct SolveOptions {
   // and five iterations from a ghosted start leave it unfinished; a full solve would go on
   // improving it in the frames after (docs/PERFORMANCE.md, session 8). 1: only this frame's.
   int settle_frames = 8;
+  // A SART solve with the fast model updates only the layer pixels that the lit rows see (a row is
+  // lit when its target or the start's product P x0 is non-zero in some channel), from the residual
+  // of the rows that see those pixels: the same block-coordinate SART as skip_unchanged. Lossless:
+  // a layer pixel that only dark rows see is 0 at the start (a dark row's product is 0 and the
+  // model and the layers are non-negative) and stays 0 in the full solve too (its gradient is never
+  // positive and the step clamps at 0), so the layers are the full solve's. Why: an object on
+  // black lights a small part of each view's fovea, and the full solve spends its products on the
+  // dark rest (issue 4, "tiles whose targets are empty are skipped"). Taken when skip_unchanged
+  // took no block; refused, with the reason in SolveSummary::block_refused, for the exact model,
+  // FISTA, or a block of nearly every row (kMaxEmptyBlockRowShare in solve.cpp).
+  bool skip_empty = false;
   int threads = 0;  // OpenMP threads; 0: the runtime's default
   // Polled once per iteration; returning true ends the solve with Termination::kCancelled.
   std::function<bool()> cancel;
@@ -122,9 +133,11 @@ struct SolveSummary {
   // A stream's solve warm-started from the layers the previous solve ended on begins with that
   // solve's last product P x instead of computing it (one apply fewer; the same bits).
   bool start_product_reused = false;
-  // options.skip_unchanged: whether this solve updated a block, its rows and layer pixels (per
-  // channel), or why it updated everything.
+  // options.skip_unchanged / skip_empty: whether this solve updated a block, what its rows came
+  // from ("changed rows" or "lit rows"), its rows and layer pixels (per channel), or why it updated
+  // everything.
   bool block_update = false;
+  std::string block_from;
   std::int64_t block_rows = 0, block_cols = 0;
   std::string block_refused;
   double solve_s = 0;   // iterations

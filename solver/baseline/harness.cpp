@@ -455,12 +455,18 @@ Result<AdaptiveStudy> run_adaptive_study(const std::string& name, const std::vec
       FRO_ASSIGN_OR_RETURN(AdaptiveStream::Frame f, stream->next(s));
       st.reused_frames += f.reused ? 1 : 0;
       st.adaptive_iterations += f.reused ? 0 : f.summary.iterations;
+      if (!f.reused && f.summary.block_update) {
+        ++st.block_frames;
+        st.mean_block_row_fraction += static_cast<double>(f.summary.block_rows) / static_cast<double>(f.summary.rows);
+        st.mean_block_col_fraction += static_cast<double>(f.summary.block_cols) / static_cast<double>(f.summary.cols);
+      }
       if (&s != &frames.front()) st.mean_changed_fraction += f.changed_fraction;
       adaptive_layers = std::move(f.layers);
     }
     st.adaptive_s = seconds_since(t0) / st.frames;
     st.adaptive_iterations /= st.frames;
     if (frames.size() > 1) st.mean_changed_fraction /= static_cast<double>(frames.size() - 1);
+    if (st.block_frames > 0) st.mean_block_row_fraction /= st.block_frames, st.mean_block_col_fraction /= st.block_frames;
   }
   FRO_ASSIGN_OR_RETURN(st.full_quality, measure_quality(full_layers, frames.back(), full, quality));
   FRO_ASSIGN_OR_RETURN(st.adaptive_quality, measure_quality(adaptive_layers, frames.back(), full, quality));

@@ -163,6 +163,10 @@ struct AdaptiveStudy {
   int frames = 1, reused_frames = 0;
   double mean_changed_fraction = 0;
   double full_iterations = 0, adaptive_iterations = 0;  // per frame
+  // The adaptive side's solved frames that updated a block (skip_empty tiles), and its mean share
+  // of the rows and of the layer pixels over those frames.
+  int block_frames = 0;
+  double mean_block_row_fraction = 0, mean_block_col_fraction = 0;
 };
 Result<AdaptiveStudy> run_adaptive_study(const std::string& name, const std::vector<Scene>& frames, const ProblemSpec& spec,
                                          const SolveOptions& options, const AdaptiveOptions& adaptive,

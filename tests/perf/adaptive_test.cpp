@@ -94,6 +94,30 @@ TEST(Adaptive, ViewsWhoseFoveaIsEmptyAreSkipped) {
   EXPECT_EQ(plan_u->gazes.size(), 7u);
 }
 
+// Empty tiles inside a view: the plan asks the solve for a block of the lit rows (lossless; the
+// fast model with SART takes it), and names the limit where the solve can't.
+TEST(Adaptive, EmptyTilesAreLeftToTheSolvesBlockOfLitRows) {
+  auto s = baseline::object_on_black(small(), 0.7, 0.10);
+  ASSERT_TRUE(s.ok());
+  SolveOptions fast;
+  fast.model = ModelKind::kFast;
+  auto plan = plan_adaptive(*s, paper_spec(), fast);
+  ASSERT_TRUE(plan.ok()) << plan.status().to_string();
+  EXPECT_TRUE(plan->options.skip_empty);
+  EXPECT_EQ(plan->to_json()["skip_empty_tiles"], true);
+  for (const std::string& l : plan->limits) EXPECT_EQ(l.find("empty tiles"), std::string::npos) << l;
+  // The exact model has no block products: the plan says so.
+  auto exact = plan_adaptive(*s, paper_spec(), SolveOptions{});
+  ASSERT_TRUE(exact.ok());
+  EXPECT_TRUE(std::any_of(exact->limits.begin(), exact->limits.end(), [](const std::string& l) { return l.find("empty tiles") != std::string::npos; }));
+  // Without the choice, nothing is asked.
+  AdaptiveOptions off;
+  off.skip_empty_tiles = false;
+  auto without = plan_adaptive(*s, paper_spec(), fast, off);
+  ASSERT_TRUE(without.ok());
+  EXPECT_FALSE(without->options.skip_empty);
+}
+
 TEST(Adaptive, ASceneUnderTheCoverageThresholdKeepsFocalDepthsAndSampling) {
   auto s = baseline::object_on_black(small(), 0.7, 0.10);
   ASSERT_TRUE(s.ok());

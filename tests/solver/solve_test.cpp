@@ -387,6 +387,72 @@ TEST(SolveTest, SkipUnchangedSaysWhyASolveUpdatedEverything) {
   EXPECT_NE(bad.status().message().find("refresh_share"), std::string::npos);
 }
 
+// An object on black: `channels` channels of texture in a w x h patch at (x, y) of a 64 x 32 plane.
+Scene object_on_black(int x, int y, int w, int h, int channels) {
+  cv::Mat img = cv::Mat::zeros(32, 64, CV_MAKETYPE(CV_32F, channels));
+  testing::texture(w, h, 5, channels).copyTo(img(cv::Rect(x, y, w, h)));
+  return Scene::single_plane(img, 0.7);
+}
+
+// skip_empty: a solve of an object on black updates only what the lit rows see, and its layers
+// are the full solve's bit for bit (SolveOptions::skip_empty says why), in grey and in colour, from
+// the blend and from a warm start whose object has moved away (its old light is lit too).
+TEST(SolveTest, SkipEmptyGivesTheFullSolvesLayersOnAFractionOfTheRows) {
+  for (int channels : {1, 3}) {
+    SCOPED_TRACE(std::to_string(channels) + " channels");
+    ProblemSpec spec = small_spec();
+    SolveOptions full = quick(4);
+    full.model = ModelKind::kFast;
+    SolveOptions skip = full;
+    skip.skip_empty = true;
+    const Scene first = object_on_black(6, 10, 12, 8, channels), moved = object_on_black(40, 6, 10, 10, channels);
+    auto a = solve(first, spec, full), b = solve(first, spec, skip);
+    ASSERT_TRUE(a.ok() && b.ok()) << a.status().to_string() << b.status().to_string();
+    ASSERT_TRUE(b->summary.block_update) << b->summary.block_refused;
+    EXPECT_EQ(b->summary.block_from, "lit rows");
+    EXPECT_GT(b->summary.block_rows, 0);
+    EXPECT_LT(b->summary.block_rows, b->summary.rows / 2);
+    EXPECT_LT(b->summary.block_cols, b->summary.cols / 2);
+    EXPECT_FALSE(a->summary.block_update);
+    for (size_t j = 0; j < a->layers.size(); ++j) EXPECT_EQ(cv::norm(a->layers[j], b->layers[j], cv::NORM_INF), 0.0) << "layer " << j;
+    EXPECT_LT(b->summary.residual_history.back(), b->summary.residual_history.front());
+    // The next frame, warm from the first: the old object's light must go too.
+    SolveOptions warm_full = full, warm_skip = skip;
+    warm_full.start = warm_skip.start = StartKind::kWarm;
+    warm_full.warm_start = warm_skip.warm_start = a->layers;
+    auto c = solve(moved, spec, warm_full), d = solve(moved, spec, warm_skip);
+    ASSERT_TRUE(c.ok() && d.ok());
+    ASSERT_TRUE(d->summary.block_update) << d->summary.block_refused;
+    for (size_t j = 0; j < c->layers.size(); ++j) EXPECT_EQ(cv::norm(c->layers[j], d->layers[j], cv::NORM_INF), 0.0) << "layer " << j;
+  }
+}
+
+TEST(SolveTest, SkipEmptySaysWhyASolveUpdatedEverything) {
+  ProblemSpec spec = small_spec();
+  SolveOptions o = quick(2);
+  o.model = ModelKind::kFast;
+  o.skip_empty = true;
+  // A texture over the whole field lights every row of the straight-ahead gaze.
+  ProblemSpec ahead = spec;
+  ahead.gazes = {optics::Gaze{0, 0}};
+  auto lit = solve(plane_scene(0.7), ahead, o);
+  ASSERT_TRUE(lit.ok());
+  EXPECT_FALSE(lit->summary.block_update) << lit->summary.block_rows << " of " << lit->summary.rows;
+  EXPECT_NE(lit->summary.block_refused.find("every row is lit"), std::string::npos) << lit->summary.block_refused;
+  const Scene small = object_on_black(6, 10, 12, 8, 1);
+  o.model = ModelKind::kExact;
+  auto exact = solve(small, spec, o);
+  ASSERT_TRUE(exact.ok());
+  EXPECT_FALSE(exact->summary.block_update);
+  EXPECT_NE(exact->summary.block_refused.find("no block products"), std::string::npos) << exact->summary.block_refused;
+  o.model = ModelKind::kFast;
+  o.solver = SolverKind::kFista;
+  auto fista = solve(small, spec, o);
+  ASSERT_TRUE(fista.ok());
+  EXPECT_FALSE(fista->summary.block_update);
+  EXPECT_NE(fista->summary.block_refused.find("fista"), std::string::npos) << fista->summary.block_refused;
+}
+
 // A solve warm-started from the layers the previous solve ended on begins with that solve's last
 // product; any other start computes its own. Both must give what a fresh solver gives.
 TEST(SolveTest, AWarmStartReusesTheLastProductOnlyForTheLayersItBelongsTo) {

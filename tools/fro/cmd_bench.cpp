@@ -59,7 +59,7 @@ class BenchCommand final : public cli::Command {
     o.option("--adaptive-scenes", &adaptive_scenes_,
              "adaptive: scenes to run, a list of single_plane, object_10pct_on_black, full_field_rgbd, small_change_sequence (default all)");
     o.option("--adaptive-choices", &adaptive_choices_,
-             "adaptive: what the plan may choose, a list of focal, samples, views (default all; to attribute a loss), or auto (fro solve's default)");
+             "adaptive: what the plan may choose, a list of focal, samples, views, tiles (default all; to attribute a loss), or auto (fro solve's default)");
     o.option("--adaptive-min-samples", &adaptive_min_samples_,
              "adaptive: pupil samples per side never below this (0: the choices' own); with --adaptive-samples-per-blur 0.01 "
              "it sets the count (a sweep)");
@@ -324,13 +324,14 @@ class BenchCommand final : public cli::Command {
         return InvalidArgument("--adaptive-scenes: unknown scene '" + w + "'");
     FRO_ASSIGN_OR_RETURN(const std::vector<std::string> choices, cli::parse_names(adaptive_choices_, "--adaptive-choices"));
     solver::AdaptiveOptions ao;
-    ao.select_focal_depths = ao.select_pupil_samples = ao.skip_empty_views = false;
+    ao.select_focal_depths = ao.select_pupil_samples = ao.skip_empty_views = ao.skip_empty_tiles = false;
     for (const std::string& c : choices) {
       if (c == "auto") ao = solver::auto_adaptive_options();  // fro solve's default
       else if (c == "focal") ao.select_focal_depths = true;
       else if (c == "samples") ao.select_pupil_samples = true;
       else if (c == "views") ao.skip_empty_views = true;
-      else return InvalidArgument("--adaptive-choices: expected auto, focal, samples or views, got '" + c + "'");
+      else if (c == "tiles") ao.skip_empty_tiles = true;
+      else return InvalidArgument("--adaptive-choices: expected auto, focal, samples, views or tiles, got '" + c + "'");
     }
     if (adaptive_min_samples_ < 0) return InvalidArgument("--adaptive-min-samples: must be >= 0");
     if (adaptive_samples_per_blur_ < 0) return InvalidArgument("--adaptive-samples-per-blur: must be >= 0");
@@ -356,6 +357,9 @@ class BenchCommand final : public cli::Command {
                        {"adaptive_iterations", st.adaptive_iterations},
                        {"reused_frames", st.reused_frames},
                        {"mean_changed_fraction", st.mean_changed_fraction},
+                       {"block_frames", st.block_frames},
+                       {"mean_block_row_fraction", st.mean_block_row_fraction},
+                       {"mean_block_col_fraction", st.mean_block_col_fraction},
                        {"plan", st.plan.to_json()}});
     }
     return nlohmann::json{{"class", "BENCH"}, {"case", "adaptive"}, {"size", adaptive_size_}, {"model", model_},
@@ -478,7 +482,7 @@ class BenchCommand final : public cli::Command {
   std::string skip_unchanged_text_ = "on";
   int settle_frames_ = 8;
   int seed_iterations_ = 0;
-  std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views", targets_ = "exact";
+  std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views,tiles", targets_ = "exact";
   std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
   bool no_baseline_ = false, no_quality_ = false, grey_ = false;

@@ -151,15 +151,17 @@ class SolveCommand final : public cli::Command {
     spec.focal_depths_d = solver::resolve_focal_depths(spec, &scene);
     // What is solved: the full problem, or the one derived from the scene.
     solver::ProblemSpec solved = spec;
+    solver::SolveOptions solved_options = opt;  // the plan's: it may skip empty tiles
     std::optional<solver::AdaptivePlan> plan;
     if (adaptive_ != "off") {
       const solver::AdaptiveOptions ao = adaptive_ == "auto" ? solver::auto_adaptive_options() : solver::AdaptiveOptions{};
       FRO_ASSIGN_OR_RETURN(solver::AdaptivePlan p, solver::plan_adaptive(scene, spec, opt, ao));
       solved = p.spec;
+      solved_options = p.options;
       plan = std::move(p);
     }
     const double cpu0 = solver_cli::cpu_seconds();
-    FRO_ASSIGN_OR_RETURN(solver::SolveResult res, solver::solve(scene, solved, opt));
+    FRO_ASSIGN_OR_RETURN(solver::SolveResult res, solver::solve(scene, solved, solved_options));
     const double solve_cpu_s = solver_cli::cpu_seconds() - cpu0;
     FRO_RETURN_IF_ERROR(solver::write_layers(out_, res.layers));
     nlohmann::json j = {{"class", "SOLVE"}, {"out", out_}, {"time_s", res.summary.time_s}, {"cpu_s", solve_cpu_s}};
@@ -171,7 +173,7 @@ class SolveCommand final : public cli::Command {
     j["preset"] = preset ? solver::describe(*preset) : nlohmann::json(nullptr);
     j["adaptive"] = plan ? plan->to_json() : nlohmann::json(nullptr);
     // The full problem, so that --rig solution.json and --warm reproduce the same request.
-    nlohmann::json sol = solver::solution_json(spec, opt, res.summary);
+    nlohmann::json sol = solver::solution_json(spec, solved_options, res.summary);
     sol["preset"] = j["preset"];
     sol["adaptive"] = j["adaptive"];
     if (metrics_samples_ > 0) {
