@@ -755,13 +755,6 @@ class FastModel final : public ForwardModel {
     for (size_t t = 0; t < G * static_cast<size_t>(L); ++t)
       for (const KernelTap& kt : kernels_[t].taps)
         reach[t % L] = std::max({reach[t % L], std::abs(kt.dr), std::abs(kt.dc)});
-    auto tap_box = [&](size_t j, std::int32_t index, auto&& visit) {
-      const LayerGeometry& lg = layers_[j];
-      if (index == lg.zero_index) return;
-      const int row = index / lg.width, col = index % lg.width;
-      const int row2 = row + (lg.step_y ? 1 : 0), col2 = col + (lg.step_x ? 1 : 0);
-      visit(row, col), visit(row, col2), visit(row2, col), visit(row2, col2);
-    };
     // 1. The columns: every layer pixel a changed row sees (its bilinear pixels, grown by the reach).
     std::vector<cv::Mat> columns(static_cast<size_t>(L)), seers(static_cast<size_t>(L));
     for (std::int64_t j = 0; j < L; ++j) columns[j] = cv::Mat::zeros(layers_[j].height, layers_[j].width, CV_8UC1);
@@ -772,11 +765,14 @@ class FastModel final : public ForwardModel {
       const LayerGeometry& lg = layers_[j];
       std::uint8_t* m = columns[j].ptr<std::uint8_t>();
       for (const IndexRange& c : changed)
-        for (std::int64_t g = c.begin; g < c.end; ++g) {
-          const std::int64_t v = g / R, r = g % R;
-          const std::int32_t i = tap_index_[(static_cast<std::int64_t>(family_of[static_cast<size_t>(v)]) * L + j) * R + r];
-          if (i == lg.zero_index) continue;
-          m[i] = m[i + lg.step_x] = m[i + lg.step_y] = m[i + lg.step_y + lg.step_x] = 1;
+        for (std::int64_t g = c.begin; g < c.end;) {  // view by view: rows g0..g1 of view v
+          const std::int64_t v = g / R, g1 = std::min(c.end, (v + 1) * R);
+          const std::int32_t* taps = tap_index_.data() + (static_cast<std::int64_t>(family_of[static_cast<size_t>(v)]) * L + j) * R - v * R;
+          for (; g < g1; ++g) {
+            const std::int32_t i = taps[g];
+            if (i == lg.zero_index) continue;
+            m[i] = m[i + lg.step_x] = m[i + lg.step_y] = m[i + lg.step_y + lg.step_x] = 1;
+          }
         }
     }
     for (std::int64_t j = 0; j < L; ++j) {
@@ -813,12 +809,29 @@ class FastModel final : public ForwardModel {
       if (s.lo > s.hi) s.lo = lo, s.hi = hi;
       else s.lo = std::min(s.lo, lo), s.hi = std::max(s.hi, hi);
     };
+    // Per (family, layer), side by side: the layer pixels its rows' taps read (a tap reads its pixel,
+    // the right neighbour and the two below), then into the groups of the family's views, in order.
+    std::vector<std::vector<RowSpan>> family_reads(F * static_cast<size_t>(L));
+#pragma omp parallel for schedule(dynamic) if (R * static_cast<std::int64_t>(F) > 32768)
+    for (std::int64_t t = 0; t < static_cast<std::int64_t>(F) * L; ++t) {
+      const std::int64_t f = t / L, j = t % L;
+      const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
+      std::vector<RowSpan>& fam = family_reads[static_cast<size_t>(t)];
+      fam.assign(static_cast<size_t>(lg.height), RowSpan{});
+      const std::int32_t* taps = tap_index_.data() + (f * L + j) * R;
+      const int dx = lg.step_x ? 1 : 0;
+      for (const IndexRange& run : blk->family_rows[static_cast<size_t>(f)])
+        for (std::int64_t r = run.begin; r < run.end; ++r) {
+          const std::int32_t i = taps[r];
+          if (i == lg.zero_index) continue;
+          const int row = i / lg.width, col = i - row * lg.width;
+          widen(fam[static_cast<size_t>(row)], col, col + dx);
+          if (lg.step_y) widen(fam[static_cast<size_t>(row) + 1], col, col + dx);
+        }
+    }
     for (size_t f = 0; f < F; ++f)
       for (std::int64_t j = 0; j < L; ++j) {
-        std::vector<RowSpan> fam(static_cast<size_t>(layers_[j].height));
-        for (const IndexRange& run : blk->family_rows[f])
-          for (std::int64_t r = run.begin; r < run.end; ++r)
-            tap_box(static_cast<size_t>(j), tap_index_[(f * L + j) * R + r], [&](int row, int col) { widen(fam[static_cast<size_t>(row)], col, col); });
+        const std::vector<RowSpan>& fam = family_reads[f * static_cast<size_t>(L) + static_cast<size_t>(j)];
         for (int v : families_[f]) {
           std::vector<RowSpan>& sp = blk->read[static_cast<size_t>(view_group_[v] * L + j)];
           for (size_t row = 0; row < fam.size(); ++row)
@@ -884,12 +897,15 @@ class FastModel final : public ForwardModel {
     blk->kept_rows_total = blk->row_count();
     for (std::int64_t j = 0; j < L; ++j)
       for (int row = 0; row < layers_[j].height; ++row) {
-        const std::uint8_t* m = columns[j].ptr<std::uint8_t>(row);
+        const std::uint8_t *m = columns[j].ptr<std::uint8_t>(row), *end = m + layers_[j].width;
         const std::int64_t base = layer_offset(static_cast<int>(j)) + static_cast<std::int64_t>(row) * layers_[j].width;
-        for (int c = 0; c < layers_[j].width; ++c) {
-          if (!m[c]) continue;
-          if (!blk->columns.empty() && blk->columns.back().end == base + c) ++blk->columns.back().end;
-          else blk->columns.push_back({base + c, base + c + 1});
+        // Runs of marked pixels, found a run at a time (the mask is mostly long runs of 0 or 1).
+        for (const std::uint8_t* a = std::find(m, end, std::uint8_t{1}); a != end;) {
+          const std::uint8_t* b = std::find(a, end, std::uint8_t{0});
+          const std::int64_t lo = base + (a - m), hi = base + (b - m);
+          if (!blk->columns.empty() && blk->columns.back().end == lo) blk->columns.back().end = hi;
+          else blk->columns.push_back({lo, hi});
+          a = std::find(b, end, std::uint8_t{1});
         }
       }
     return std::unique_ptr<ProblemBlock>(std::move(blk));
