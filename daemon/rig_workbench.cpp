@@ -240,6 +240,9 @@ Result<solver::SolveOptions> RigWorkbench::solve_options(const SolveRequest& req
   FRO_ASSIGN_OR_RETURN(o.model, solver::parse_model_kind(request.model.empty() ? preset.model : request.model));
   FRO_ASSIGN_OR_RETURN(o.solver, solver::parse_solver_kind(preset.solver));
   o.iterations = request.iterations > 0 ? request.iterations : preset.iterations;
+  // Lossless (the full solve's layers; SolveOptions::skip_empty): SART with the fast model leaves
+  // the rows a black surround lights nowhere out of its products; other solves say why not.
+  o.skip_empty = true;
   FRO_RETURN_IF_ERROR(solver::validate(o));
   return o;
 }
@@ -288,6 +291,10 @@ Result<nlohmann::json> RigWorkbench::solve(const SolveRequest& request, JobConte
                             {"solve_s", s.solve_s},
                             {"time_s", s.time_s},
                             {"memory_estimate_mb", static_cast<double>(s.memory.total()) / (1 << 20)}};
+  // skip_empty: whether the solve left the dark rows out (as fro solve's summary says it).
+  summary["block_update"] = s.block_update;
+  if (s.block_update) summary["block_from"] = s.block_from, summary["block_rows"] = s.block_rows, summary["block_cols"] = s.block_cols;
+  else if (!s.block_refused.empty()) summary["block_refused"] = s.block_refused;
   if (request.evaluate) {
     job.progress(0.99, request.method + ": metrics");
     Result<solver::MetricsReport> m = solver::evaluate_layers(result->layers, *scene, spec, request.evaluate_pupil_samples);
