@@ -910,7 +910,9 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   return out;
 }
 // skip_empty: a block of lit rows is refused when it holds more than this share of the rows. Why:
-// the block frame's own costs (make_block, the outside rows' residual) then outweigh what it saves.
+// a block's iterations cost about what the plain ones cost on its share of the rows plus its own
+// making (a block of every row: 63.2-68.1 ms a realtime frame against 63.3-64.0 ms plain,
+// docs/PERFORMANCE.md, session 9), so above this the saving is within the noise.
 constexpr double kMaxEmptyBlockRowShare = 0.85;
 
 // The rows whose target (planar, targets[c * rows + r]) or product (interleaved, product[r * C + c])
@@ -1193,6 +1195,10 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
       const std::int64_t n_lit = range_count(lit);
       if (n_lit == rows) {
         refused = "every row is lit (a target or the start's product is non-zero on every row)";
+      } else if (static_cast<double>(n_lit) > kMaxEmptyBlockRowShare * static_cast<double>(rows)) {
+        // The block holds at least the lit rows: not worth making.
+        refused = std::to_string(n_lit) + " of the " + std::to_string(rows) + " rows are lit (more than " +
+                  std::to_string(static_cast<int>(kMaxEmptyBlockRowShare * 100)) + " %)";
       } else {
         Result<std::unique_ptr<ProblemBlock>> made = P.make_block(lit);
         if (!made.ok()) {
