@@ -443,25 +443,37 @@ Result<AdaptiveStudy> run_adaptive_study(const std::string& name, const std::vec
     st.full_s = seconds_since(t0) / st.frames;
     st.full_iterations /= st.frames;
   }
-  // Adaptive: planned on the first frame (a sequence keeps one geometry), then streamed.
+  // Adaptive: planned on the first frame (a sequence keeps one geometry), then streamed (one frame: solved).
   std::vector<cv::Mat> adaptive_layers;
   {
     auto t0 = Clock::now();
     FRO_ASSIGN_OR_RETURN(st.plan, plan_adaptive(frames.front(), full, options, adaptive));
     SolveOptions o = st.plan.options;
     if (frames.size() > 1) o.tolerance = warm_tolerance;
-    FRO_ASSIGN_OR_RETURN(auto stream, AdaptiveStream::create(st.plan.spec, o));
-    for (const Scene& s : frames) {
-      FRO_ASSIGN_OR_RETURN(AdaptiveStream::Frame f, stream->next(s));
-      st.reused_frames += f.reused ? 1 : 0;
-      st.adaptive_iterations += f.reused ? 0 : f.summary.iterations;
-      if (!f.reused && f.summary.block_update) {
-        ++st.block_frames;
-        st.mean_block_row_fraction += static_cast<double>(f.summary.block_rows) / static_cast<double>(f.summary.rows);
-        st.mean_block_col_fraction += static_cast<double>(f.summary.block_cols) / static_cast<double>(f.summary.cols);
+    auto count_block = [&](const SolveSummary& sum) {
+      if (!sum.block_update) return;
+      ++st.block_frames;
+      st.mean_block_row_fraction += static_cast<double>(sum.block_rows) / static_cast<double>(sum.rows);
+      st.mean_block_col_fraction += static_cast<double>(sum.block_cols) / static_cast<double>(sum.cols);
+    };
+    if (frames.size() == 1) {
+      // One frame is solved as `fro solve --adaptive` solves it. Why not the stream: its
+      // change-tracking renderer prepares every scene plane's tiles for frames that never come
+      // (on the 32-slice RGB-D scene that made the adaptive side slower than the full one).
+      FRO_ASSIGN_OR_RETURN(SolveResult r, solve(frames.front(), st.plan.spec, o));
+      st.adaptive_iterations = r.summary.iterations;
+      count_block(r.summary);
+      adaptive_layers = std::move(r.layers);
+    } else {
+      FRO_ASSIGN_OR_RETURN(auto stream, AdaptiveStream::create(st.plan.spec, o));
+      for (const Scene& s : frames) {
+        FRO_ASSIGN_OR_RETURN(AdaptiveStream::Frame f, stream->next(s));
+        st.reused_frames += f.reused ? 1 : 0;
+        st.adaptive_iterations += f.reused ? 0 : f.summary.iterations;
+        if (!f.reused) count_block(f.summary);
+        if (&s != &frames.front()) st.mean_changed_fraction += f.changed_fraction;
+        adaptive_layers = std::move(f.layers);
       }
-      if (&s != &frames.front()) st.mean_changed_fraction += f.changed_fraction;
-      adaptive_layers = std::move(f.layers);
     }
     st.adaptive_s = seconds_since(t0) / st.frames;
     st.adaptive_iterations /= st.frames;
