@@ -172,6 +172,7 @@ AdaptiveOptions auto_adaptive_options() {
   // Below 4 samples per side the solve fits the few sampled rays and loses up to 0.17 dB at a
   // quarter of the panel's size (2 and 3 samples), where the blur rule alone asks for 2.
   o.min_pupil_samples = 4;
+  o.pupil_samples_for_exact_model_only = true;
   return o;
 }
 
@@ -197,6 +198,10 @@ Result<AdaptivePlan> plan_adaptive(const Scene& scene, const ProblemSpec& spec, 
                   "the scene covers %.1f %% of the field, under %.0f %%: every focal depth and the full pupil sampling are kept",
                   100.0 * plan.histogram.covered, 100.0 * requested.min_covered_for_scene_choices);
     plan.notes.push_back(text);
+  }
+  if (o.select_pupil_samples && o.pupil_samples_for_exact_model_only && options.model == ModelKind::kFast) {
+    o.select_pupil_samples = false;
+    plan.notes.push_back("pupil samples: the fast model keeps the full sampling (its products cost the same at any sampling)");
   }
   plan.candidate_focal_d = resolve_focal_depths(spec, &scene);
   std::vector<double> cand = plan.candidate_focal_d;

@@ -7,7 +7,8 @@
 //   pupil samples  per layer and focus from the blur radius rho |d_j - f| in layer pixels, so that
 //                  neighbouring samples land about one layer pixel apart
 //                  (ProblemSpec::pupil_samples_by_focus_layer; the models sample each layer of a
-//                  view on its own grid, View::layer_samples)
+//                  view on its own grid, View::layer_samples); auto leaves the fast model's
+//                  sampling as it is (its products cost the same at any sampling)
 //   rows           only rows that carry weight: step weights drop the rest already; with acuity
 //                  weights the lightest rows leave the solve while together they carry at most
 //                  max_dropped_weight_share of a view's weight (WeightParams::min_row_weight)
@@ -47,6 +48,12 @@ namespace fro::solver {
 struct AdaptiveOptions {
   bool select_focal_depths = true;
   bool select_pupil_samples = true;
+  // The pupil-sample choice only for the exact model (with the fast model the full sampling is
+  // kept). Why: the fast model's products cost the same at any sampling (its kernels are the
+  // footprints' pixels), so fewer samples only lose quality: on the full-field RGB-D scene at the
+  // panel's size, 5x5 lost 0.113 dB at 0.96x the time, 7x7 gained 0.047 dB at 1.00x
+  // (docs/PERFORMANCE.md, session 9). auto sets it.
+  bool pupil_samples_for_exact_model_only = false;
   bool skip_empty_views = true;
   // Empty tiles inside a view: the solve updates only the layer pixels the lit rows see
   // (SolveOptions::skip_empty; lossless, and taken by SART with the fast model only).
@@ -80,8 +87,9 @@ Status validate(const AdaptiveOptions& o);
 
 // `fro solve --adaptive auto` (the default): the choices measured to lose 0.1 dB or less of
 // worst-gaze F_PSNR on every scene tried: pupil samples from the blur radius but at least 4 per
-// side (2 and 3 lost 0.15-0.17 dB where the blur spans a layer pixel or two), empty views, one
-// channel for grey, the acuity row floor, and min_covered_for_scene_choices = 0.5. Not the focal-depth choice: fitting
+// side (2 and 3 lost 0.15-0.17 dB where the blur spans a layer pixel or two) and only for the
+// exact model, empty views, empty tiles (lossless), one channel for grey, the acuity row floor,
+// and min_covered_for_scene_choices = 0.5. Not the focal-depth choice: fitting
 // only the focal depths where the scene has content lost 1.37 dB on an object on black and, on the
 // paper's Fig. 4 case (layers 1.2 D apart), 6 dB in the fovea together with the fewer pupil
 // samples the one kept focus then needs (docs/PERFORMANCE.md, "Adaptive").

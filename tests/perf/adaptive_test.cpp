@@ -155,6 +155,14 @@ TEST(Adaptive, AutoKeepsEveryFocalDepthAndStillChoosesTheSampling) {
   auto chosen = plan_adaptive(baseline::single_plane(small(), 0.7), paper_spec(), SolveOptions{}, on);
   ASSERT_TRUE(chosen.ok());
   EXPECT_EQ(chosen->focal_depths_d.size(), 1u);
+  // With the fast model, auto keeps the full pupil sampling (it would cost nothing and lose quality).
+  SolveOptions fast;
+  fast.model = ModelKind::kFast;
+  auto fast_plan = plan_adaptive(baseline::single_plane(small(), 0.7), paper_spec(), fast, o);
+  ASSERT_TRUE(fast_plan.ok());
+  EXPECT_EQ(fast_plan->pupil_samples, paper_spec().pupil_samples);
+  EXPECT_TRUE(fast_plan->spec.pupil_samples_by_focus_layer.empty());
+  EXPECT_TRUE(std::any_of(fast_plan->notes.begin(), fast_plan->notes.end(), [](const std::string& n) { return n.find("fast model") != std::string::npos; }));
 }
 
 TEST(Adaptive, RowFloorDropsTheLightestRowsUpToTheirShare) {

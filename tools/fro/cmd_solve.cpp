@@ -47,9 +47,10 @@ class SolveCommand final : public cli::Command {
              "the flags below override it");
     o.option("--adaptive", &adaptive_,
              "auto | on | off: derive the problem from the scene (docs/PERFORMANCE.md). on: focal depths, pupil "
-             "samples, empty views, acuity rows; auto (default): every focal depth, pupil samples from the blur but "
-             "at least 4 per side, the full pupil sampling for a scene covering less than half the field, and with "
-             "acuity weights the lightest rows (together <= 8 % of the weight) left out");
+             "samples, empty views, empty tiles, acuity rows; auto (default): every focal depth, pupil samples from "
+             "the blur but at least 4 per side (the exact model; the fast model keeps its sampling), the full pupil "
+             "sampling for a scene covering less than half the field, empty views, empty tiles (SART with the fast "
+             "model: lossless), and with acuity weights the lightest rows (together <= 8 % of the weight) left out");
     o.option("--method", &method_, "fro | ro | lfs | blend");
     o.option("--weights", &weights_, "uniform | step | acuity (default step)");
     o.option("--min-row-weight", &min_row_weight_,
