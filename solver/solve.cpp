@@ -472,6 +472,10 @@ struct IterationBuffers {
   std::vector<float> product, x_of_product;
   int product_channels = 0;
   bool start_product_reused = false;  // by the last solve
+  // Whether `product` is P x for these layers x (C channels, `rows` rows).
+  bool holds_product_of(const std::vector<float>& x, int C, std::int64_t rows) const {
+    return product_channels == C && product.size() == static_cast<size_t>(rows * C) && x_of_product == x;
+  }
 };
 }  // namespace
 
@@ -784,7 +788,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   // next solve's start (in place every time, the offline case ran 8 % faster than out of place).
   std::vector<float>&res = buf.res, &product = buf.product, &grad = buf.grad, &prev = buf.prev, &extr = buf.extr;
   // The start's product is known when the previous solve ended on these very layers.
-  const bool start_product_known = buf.product_channels == C && product.size() == static_cast<size_t>(rows * C) && buf.x_of_product == x;
+  const bool start_product_known = buf.holds_product_of(x, C, rows);
   buf.product_channels = 0;  // invalid until this solve ends
   buf.start_product_reused = start_product_known;
   res.resize(static_cast<size_t>(rows * C));  // overwritten in full by the products
@@ -959,7 +963,7 @@ std::vector<ChannelOutcome> iterate_block(const IterationProblem& pb, IterationB
   std::vector<float>& x0 = buf.x0;
   if (mu > 0) x0 = x;
   std::vector<float>&res = buf.res, &product = buf.product, &grad = buf.grad;
-  const bool start_product_known = buf.product_channels == C && product.size() == static_cast<size_t>(rows * C) && buf.x_of_product == x;
+  const bool start_product_known = buf.holds_product_of(x, C, rows);
   buf.product_channels = 0;  // invalid until this solve ends
   buf.start_product_reused = start_product_known;
   res.resize(static_cast<size_t>(rows * C));
@@ -1182,8 +1186,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     if (o.solver != SolverKind::kSart) {
       refused = "the solver is " + to_string(o.solver) + " (block updates are SART's)";
     } else {
-      const bool known = buf.product_channels == C && buf.product.size() == static_cast<size_t>(rows * C) && buf.x_of_product == x;
-      if (!known) {
+      if (!buf.holds_product_of(x, C, rows)) {
         // The start's product: which rows it lights, and the iterations' first product (kept).
         buf.product.resize(static_cast<size_t>(rows * C));
         P.apply_channels(x.data(), buf.product.data(), C);
@@ -1193,20 +1196,19 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
       }
       const std::vector<IndexRange> lit = lit_rows(targets.data(), buf.product.data(), rows, C);
       const std::int64_t n_lit = range_count(lit);
-      if (n_lit == rows) {
-        refused = "every row is lit (a target or the start's product is non-zero on every row)";
-      } else if (static_cast<double>(n_lit) > kMaxEmptyBlockRowShare * static_cast<double>(rows)) {
-        // The block holds at least the lit rows: not worth making.
-        refused = std::to_string(n_lit) + " of the " + std::to_string(rows) + " rows are lit (more than " +
-                  std::to_string(static_cast<int>(kMaxEmptyBlockRowShare * 100)) + " %)";
-      } else {
+      // "n of the rows ... (more than 85 %)" when n is over the share, else empty.
+      auto over_share = [&](std::int64_t n, const char* what) -> std::string {
+        if (static_cast<double>(n) <= kMaxEmptyBlockRowShare * static_cast<double>(rows)) return "";
+        return std::to_string(n) + " of the " + std::to_string(rows) + what + " (more than " +
+               std::to_string(static_cast<int>(kMaxEmptyBlockRowShare * 100)) + " %)";
+      };
+      if (n_lit == rows) refused = "every row is lit (a target or the start's product is non-zero on every row)";
+      else refused = over_share(n_lit, " rows are lit");  // the block would hold at least these
+      if (refused.empty()) {
         Result<std::unique_ptr<ProblemBlock>> made = P.make_block(lit);
-        if (!made.ok()) {
-          refused = made.status().message();
-        } else if (static_cast<double>((*made)->row_count()) > kMaxEmptyBlockRowShare * static_cast<double>(rows)) {
-          refused = "the lit rows' block holds " + std::to_string((*made)->row_count()) + " of the " + std::to_string(rows) +
-                    " rows (more than " + std::to_string(static_cast<int>(kMaxEmptyBlockRowShare * 100)) + " %)";
-        } else {
+        if (!made.ok()) refused = made.status().message();
+        else refused = over_share((*made)->row_count(), " rows are in the lit rows' block");
+        if (refused.empty()) {
           block = std::move(*made);
           sum.block_from = "lit rows";
         }
