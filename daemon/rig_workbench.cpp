@@ -241,7 +241,7 @@ Result<solver::SolveOptions> RigWorkbench::solve_options(const SolveRequest& req
   FRO_ASSIGN_OR_RETURN(o.solver, solver::parse_solver_kind(preset.solver));
   o.iterations = request.iterations > 0 ? request.iterations : preset.iterations;
   // Lossless (the full solve's layers; SolveOptions::skip_empty): SART with the fast model leaves
-  // the rows a black surround lights nowhere out of its products; other solves say why not.
+  // the dark rows of a black surround out of its products; other solves say why they can't.
   o.skip_empty = true;
   FRO_RETURN_IF_ERROR(solver::validate(o));
   return o;

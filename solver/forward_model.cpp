@@ -767,9 +767,10 @@ class FastModel final : public ForwardModel {
       for (const IndexRange& c : changed)
         for (std::int64_t g = c.begin; g < c.end;) {  // view by view: rows g0..g1 of view v
           const std::int64_t v = g / R, g1 = std::min(c.end, (v + 1) * R);
-          const std::int32_t* taps = tap_index_.data() + (static_cast<std::int64_t>(family_of[static_cast<size_t>(v)]) * L + j) * R - v * R;
+          // Row g of the problem is row g - v R of the view, whose taps are its family's.
+          const std::int64_t tap_of_g = (static_cast<std::int64_t>(family_of[static_cast<size_t>(v)]) * L + j) * R - v * R;
           for (; g < g1; ++g) {
-            const std::int32_t i = taps[g];
+            const std::int32_t i = tap_index_[static_cast<size_t>(tap_of_g + g)];
             if (i == lg.zero_index) continue;
             m[i] = m[i + lg.step_x] = m[i + lg.step_y] = m[i + lg.step_y + lg.step_x] = 1;
           }
