@@ -291,10 +291,7 @@ Result<nlohmann::json> RigWorkbench::solve(const SolveRequest& request, JobConte
                             {"solve_s", s.solve_s},
                             {"time_s", s.time_s},
                             {"memory_estimate_mb", static_cast<double>(s.memory.total()) / (1 << 20)}};
-  // skip_empty: whether the solve left the dark rows out (as fro solve's summary says it).
-  summary["block_update"] = s.block_update;
-  if (s.block_update) summary["block_from"] = s.block_from, summary["block_rows"] = s.block_rows, summary["block_cols"] = s.block_cols;
-  else if (!s.block_refused.empty()) summary["block_refused"] = s.block_refused;
+  solver::add_block_fields(s, summary);  // skip_empty: whether the solve left the dark rows out
   if (request.evaluate) {
     job.progress(0.99, request.method + ": metrics");
     Result<solver::MetricsReport> m = solver::evaluate_layers(result->layers, *scene, spec, request.evaluate_pupil_samples);

@@ -61,15 +61,17 @@ nlohmann::json to_json(const SolveSummary& s) {
       {"time_s", s.time_s},
       {"peak_memory_estimate_mb", static_cast<double>(s.peak_memory_estimate_bytes) / (1 << 20)},
   };
-  // Only a solve asked to skip unchanged tiles says what it did.
-  if (s.block_update || !s.block_refused.empty()) {
-    j["block_update"] = s.block_update;
-    if (s.block_update) j["block_from"] = s.block_from;
-    j["block_rows"] = s.block_rows;
-    j["block_cols"] = s.block_cols;
-    if (!s.block_refused.empty()) j["block_refused"] = s.block_refused;
-  }
+  add_block_fields(s, j);
   return j;
+}
+
+void add_block_fields(const SolveSummary& s, nlohmann::json& j) {
+  if (!s.block_update && s.block_refused.empty()) return;  // not asked (or nothing to say)
+  j["block_update"] = s.block_update;
+  if (s.block_update) j["block_from"] = s.block_from;
+  j["block_rows"] = s.block_rows;
+  j["block_cols"] = s.block_cols;
+  if (!s.block_refused.empty()) j["block_refused"] = s.block_refused;
 }
 
 nlohmann::json solution_json(const ProblemSpec& spec, const SolveOptions& o, const SolveSummary& summary) {

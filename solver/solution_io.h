@@ -27,5 +27,8 @@ Status write_solution_json(const std::string& dir, const nlohmann::json& solutio
 Result<ProblemSpec> read_solution_problem(const std::string& dir);
 
 nlohmann::json to_json(const SolveSummary& summary);
+// What a solve asked to skip unchanged or empty tiles did (block_update, block_from, block_rows,
+// block_cols, block_refused), added to `j`; nothing for a solve that was not asked.
+void add_block_fields(const SolveSummary& summary, nlohmann::json& j);
 
 }  // namespace fro::solver

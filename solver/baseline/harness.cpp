@@ -324,19 +324,14 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
       cpu_frames += process_cpu_seconds() - cpu0;
       iter_total += r.summary.solve_s;
       solver_targets_total += r.summary.targets_s;
-      if (r.summary.block_update) {
-        ++rep.block_frames;
-        rep.mean_block_row_fraction += static_cast<double>(r.summary.block_rows) / static_cast<double>(r.summary.rows);
-        rep.mean_block_col_fraction += static_cast<double>(r.summary.block_cols) / static_cast<double>(r.summary.cols);
-      } else if (rep.block_refused.empty()) {
-        rep.block_refused = r.summary.block_refused;
-      }
+      rep.blocks.add(r.summary);
+      if (!r.summary.block_update && rep.block_refused.empty()) rep.block_refused = r.summary.block_refused;
       rep.ours.rows = r.summary.rows;
       rep.ours.cols = r.summary.cols;
       if (static_cast<int>(f) == baseline_frame) ours_at_baseline_frame = r.layers;
       prev = std::move(r);
     }
-    if (rep.block_frames > 0) rep.mean_block_row_fraction /= rep.block_frames, rep.mean_block_col_fraction /= rep.block_frames;
+    rep.blocks.finish();
     rep.frames_timed = static_cast<int>(c.frames.size()) - 1;
     rep.ours.iterations_s = iter_total / rep.frames_timed;
     rep.ours.targets_s = (frame_total - iter_total) / rep.frames_timed;
@@ -420,6 +415,16 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
   return rep;
 }
 
+void BlockTally::add(const SolveSummary& s) {
+  if (!s.block_update) return;
+  ++frames;
+  mean_row_fraction += static_cast<double>(s.block_rows) / static_cast<double>(s.rows);
+  mean_col_fraction += static_cast<double>(s.block_cols) / static_cast<double>(s.cols);
+}
+void BlockTally::finish() {
+  if (frames > 0) mean_row_fraction /= frames, mean_col_fraction /= frames;
+}
+
 Result<AdaptiveStudy> run_adaptive_study(const std::string& name, const std::vector<Scene>& frames, const ProblemSpec& spec,
                                          const SolveOptions& options, const AdaptiveOptions& adaptive,
                                          const QualityOptions& quality, double warm_tolerance) {
@@ -450,19 +455,13 @@ Result<AdaptiveStudy> run_adaptive_study(const std::string& name, const std::vec
     FRO_ASSIGN_OR_RETURN(st.plan, plan_adaptive(frames.front(), full, options, adaptive));
     SolveOptions o = st.plan.options;
     if (frames.size() > 1) o.tolerance = warm_tolerance;
-    auto count_block = [&](const SolveSummary& sum) {
-      if (!sum.block_update) return;
-      ++st.block_frames;
-      st.mean_block_row_fraction += static_cast<double>(sum.block_rows) / static_cast<double>(sum.rows);
-      st.mean_block_col_fraction += static_cast<double>(sum.block_cols) / static_cast<double>(sum.cols);
-    };
     if (frames.size() == 1) {
       // One frame is solved as `fro solve --adaptive` solves it. Why not the stream: its
       // change-tracking renderer prepares every scene plane's tiles for frames that never come
       // (on the 32-slice RGB-D scene that made the adaptive side slower than the full one).
       FRO_ASSIGN_OR_RETURN(SolveResult r, solve(frames.front(), st.plan.spec, o));
       st.adaptive_iterations = r.summary.iterations;
-      count_block(r.summary);
+      st.blocks.add(r.summary);
       adaptive_layers = std::move(r.layers);
     } else {
       FRO_ASSIGN_OR_RETURN(auto stream, AdaptiveStream::create(st.plan.spec, o));
@@ -470,7 +469,7 @@ Result<AdaptiveStudy> run_adaptive_study(const std::string& name, const std::vec
         FRO_ASSIGN_OR_RETURN(AdaptiveStream::Frame f, stream->next(s));
         st.reused_frames += f.reused ? 1 : 0;
         st.adaptive_iterations += f.reused ? 0 : f.summary.iterations;
-        if (!f.reused) count_block(f.summary);
+        if (!f.reused) st.blocks.add(f.summary);
         if (&s != &frames.front()) st.mean_changed_fraction += f.changed_fraction;
         adaptive_layers = std::move(f.layers);
       }
@@ -478,7 +477,7 @@ Result<AdaptiveStudy> run_adaptive_study(const std::string& name, const std::vec
     st.adaptive_s = seconds_since(t0) / st.frames;
     st.adaptive_iterations /= st.frames;
     if (frames.size() > 1) st.mean_changed_fraction /= static_cast<double>(frames.size() - 1);
-    if (st.block_frames > 0) st.mean_block_row_fraction /= st.block_frames, st.mean_block_col_fraction /= st.block_frames;
+    st.blocks.finish();
   }
   FRO_ASSIGN_OR_RETURN(st.full_quality, measure_quality(full_layers, frames.back(), full, quality));
   FRO_ASSIGN_OR_RETURN(st.adaptive_quality, measure_quality(adaptive_layers, frames.back(), full, quality));

@@ -129,6 +129,14 @@ struct StreamingTargetsReport {
   // less its own target time plus the streamed render's (a projection until Solver streams them).
   double projected_solves_per_s = 0;
 };
+// The solves of a run that updated a block (skip_unchanged / skip_empty), and the block's mean
+// share of the rows and of the layer pixels over them.
+struct BlockTally {
+  int frames = 0;
+  double mean_row_fraction = 0, mean_col_fraction = 0;
+  void add(const SolveSummary& s);  // a solve's block, if it took one
+  void finish();                    // sums -> means
+};
 struct RealtimeReport {
   SideReport ours, baseline;  // targets_s and iterations_s are per frame (means)
   StreamingTargetsReport streaming_targets;
@@ -142,8 +150,7 @@ struct RealtimeReport {
   double mean_patched_fraction = 0;  // patch_changes: of the layer pixels, per timed frame of ours
   // options.skip_unchanged: ours' timed frames that updated a block, the block's mean share of the
   // rows and of the layer pixels over those frames, and the first frame's reason for not taking one.
-  int block_frames = 0;
-  double mean_block_row_fraction = 0, mean_block_col_fraction = 0;
+  BlockTally blocks;
   std::string block_refused;
 };
 Result<RealtimeReport> run_realtime(const RealtimeCase& c);
@@ -163,10 +170,7 @@ struct AdaptiveStudy {
   int frames = 1, reused_frames = 0;
   double mean_changed_fraction = 0;
   double full_iterations = 0, adaptive_iterations = 0;  // per frame
-  // The adaptive side's solved frames that updated a block (skip_empty tiles), and its mean share
-  // of the rows and of the layer pixels over those frames.
-  int block_frames = 0;
-  double mean_block_row_fraction = 0, mean_block_col_fraction = 0;
+  BlockTally blocks;  // the adaptive side's solved frames (skip_empty tiles)
 };
 Result<AdaptiveStudy> run_adaptive_study(const std::string& name, const std::vector<Scene>& frames, const ProblemSpec& spec,
                                          const SolveOptions& options, const AdaptiveOptions& adaptive,

@@ -248,11 +248,11 @@ class BenchCommand final : public cli::Command {
                           {"ours", side_json(r.ours, q)}};
       if (q) j["worst_gaze_fpsnr_db"] = r.ours.quality.worst_gaze_fpsnr_db;
       if (ro.skip_unchanged) {
-        j["skip_unchanged"] = {{"block_frames", r.block_frames},
+        j["skip_unchanged"] = {{"block_frames", r.blocks.frames},
                                {"refresh_share", refresh_share_},
                                {"settle_frames", settle_frames_},
-                               {"mean_block_row_fraction", r.mean_block_row_fraction},
-                               {"mean_block_col_fraction", r.mean_block_col_fraction}};
+                               {"mean_block_row_fraction", r.blocks.mean_row_fraction},
+                               {"mean_block_col_fraction", r.blocks.mean_col_fraction}};
         if (!r.block_refused.empty()) j["skip_unchanged"]["first_refusal"] = r.block_refused;
       }
       if (realtime_start_ == "patched") {
@@ -357,9 +357,9 @@ class BenchCommand final : public cli::Command {
                        {"adaptive_iterations", st.adaptive_iterations},
                        {"reused_frames", st.reused_frames},
                        {"mean_changed_fraction", st.mean_changed_fraction},
-                       {"block_frames", st.block_frames},
-                       {"mean_block_row_fraction", st.mean_block_row_fraction},
-                       {"mean_block_col_fraction", st.mean_block_col_fraction},
+                       {"block_frames", st.blocks.frames},
+                       {"mean_block_row_fraction", st.blocks.mean_row_fraction},
+                       {"mean_block_col_fraction", st.blocks.mean_col_fraction},
                        {"plan", st.plan.to_json()}});
     }
     return nlohmann::json{{"class", "BENCH"}, {"case", "adaptive"}, {"size", adaptive_size_}, {"model", model_},
