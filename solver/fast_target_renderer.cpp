@@ -344,6 +344,7 @@ Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int chan
       return r;
     }
     r->seconds = now_s() - t0;
+    ++frames_rendered_;
     return r;
   };
 

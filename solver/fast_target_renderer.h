@@ -90,6 +90,9 @@ class FastTargetRenderer {
   // after a full render. Why: a stream's block-coordinate solve updates only what these rows see
   // (SolveOptions::skip_unchanged).
   const std::vector<IndexRange>& rendered_rows() const { return rendered_rows_; }
+  // Renders that succeeded so far (full or incremental; a reset does not restart the count). Why: a
+  // copy of targets() made after render n is brought to render n + 1 by copying rendered_rows() alone.
+  std::uint64_t frames_rendered() const { return frames_rendered_; }
 
   // One frame, no stream: what render_scene_targets_fast runs (no change tracking is built and no
   // frame is kept; the scene is not validated again: its callers have).
@@ -143,6 +146,7 @@ class FastTargetRenderer {
   int channels_ = 0;                       // of targets_; 0: no previous frame
   std::vector<float> targets_;
   std::vector<IndexRange> rendered_rows_;  // of the last incremental render
+  std::uint64_t frames_rendered_ = 0;
 };
 
 }  // namespace fro::solver::detail

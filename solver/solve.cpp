@@ -471,6 +471,10 @@ struct IterationBuffers {
   // bit for bit, so the result is the same as without it.
   std::vector<float> product, x_of_product;
   int product_channels = 0;
+  // `targets` (interleaved) is the stream renderer's targets() after its render number
+  // targets_render (0: not the renderer's): the next incremental render's targets are these with
+  // its rendered rows transposed again.
+  std::uint64_t targets_render = 0;
   bool start_product_reused = false;  // by the last solve
   // Whether `product` is P x for these layers x (C channels, `rows` rows).
   bool holds_product_of(const std::vector<float>& x, int C, std::int64_t rows) const {
@@ -1161,10 +1165,21 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     copy_layers(layers, spec.stack, C, x.data(), /*to_x=*/true);
   }
   if (C > 1) {
+    // A stream's incremental frame changed only its rendered rows: the rest of the last frame's
+    // transposed targets stand (the whole transpose is about 0.9 ms of a realtime frame).
+    const detail::FastTargetRenderer* renderer = planar_targets == &own_targets ? nullptr : im.fast_targets.get();
+    const bool patch = renderer && targets_full_reason.empty() && buf.targets.size() == targets.size() &&
+                       buf.targets_render != 0 && buf.targets_render + 1 == renderer->frames_rendered();
+    const std::vector<IndexRange> all_rows{{0, rows}};
+    const std::vector<IndexRange>& runs = patch ? renderer->rendered_rows() : all_rows;
+    buf.targets_render = 0;  // until the copy below is whole
     buf.targets.resize(targets.size());
-#pragma omp parallel for if (rows > 32768)
-    for (std::int64_t r = 0; r < rows; ++r)
-      for (int c = 0; c < C; ++c) buf.targets[static_cast<size_t>(r * C + c)] = targets[static_cast<size_t>(c * rows + r)];
+    for (const IndexRange& run : runs) {
+#pragma omp parallel for if (run.end - run.begin > 32768)
+      for (std::int64_t r = run.begin; r < run.end; ++r)
+        for (int c = 0; c < C; ++c) buf.targets[static_cast<size_t>(r * C + c)] = targets[static_cast<size_t>(c * rows + r)];
+    }
+    if (renderer) buf.targets_render = renderer->frames_rendered();
   }
   // skip_unchanged: the block of what the changed target rows see, when this solve can take one.
   std::unique_ptr<ProblemBlock> block;

@@ -295,6 +295,35 @@ TEST(SolveTest, AStreamOfFastTargetsSolvesAsFreshSolversDoAndRendersOnlyTheChang
   }
 }
 
+// A colour stream keeps the last frame's targets transposed and copies only the rows an incremental
+// render changed; a frame rendered but never solved (render_targets() alone) must not let the next
+// solve patch from a copy two renders old.
+TEST(SolveTest, AStreamsTargetsStayTheRenderersWhenAFrameIsRenderedButNotSolved) {
+  // The object moves far enough in 8 frames that frame 1's place is outside frame 6's and 7's tiles.
+  auto frames = baseline::moving_object_sequence(baseline::SceneGeometry{64, 32, {38.0, 19.0}, false, 2}, 1.0, 0.4, 0.05, 1.0, 8);
+  ASSERT_TRUE(frames.ok()) << frames.status().to_string();
+  ASSERT_EQ((*frames)[0].channels(), 3);
+  const ProblemSpec spec = stream_spec();
+  const SolveOptions o = stream_options();
+  auto stream = Solver::create(spec, o);
+  ASSERT_TRUE(stream.ok()) << stream.status().to_string();
+  auto f0 = (*stream)->solve((*frames)[0]);
+  ASSERT_TRUE(f0.ok());
+  auto f1 = (*stream)->solve((*frames)[1], &f0->layers);  // the renderer's first frame, in full
+  ASSERT_TRUE(f1.ok());
+  ASSERT_TRUE((*stream)->render_targets((*frames)[7]).ok());  // rendered, never solved
+  auto rendered = (*stream)->render_targets((*frames)[6]);
+  ASSERT_TRUE(rendered.ok()) << rendered.status().to_string();
+  ASSERT_FALSE(rendered->full);  // incremental: only frame 7 -> 6's rows are new
+  auto streamed = (*stream)->solve((*frames)[6], &f1->layers, /*targets_rendered=*/true);
+  auto fresh_solver = Solver::create(spec, o);
+  ASSERT_TRUE(streamed.ok() && fresh_solver.ok());
+  auto fresh = (*fresh_solver)->solve((*frames)[6], &f1->layers);
+  ASSERT_TRUE(fresh.ok());
+  for (size_t j = 0; j < fresh->layers.size(); ++j)
+    EXPECT_EQ(cv::norm(streamed->layers[j], fresh->layers[j], cv::NORM_INF), 0.0) << "layer " << j;
+}
+
 // skip_unchanged: a warm frame updates only the layer pixels its changed target rows see. What
 // does not change keeps the start's bits; with every row refreshed the block is the whole problem
 // and the layers are the plain stream's, bit for bit; a solve that can't take a block says why.
