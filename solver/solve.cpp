@@ -1170,15 +1170,14 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     const detail::FastTargetRenderer* renderer = planar_targets == &own_targets ? nullptr : im.fast_targets.get();
     const bool patch = renderer && targets_full_reason.empty() && buf.targets.size() == targets.size() &&
                        buf.targets_render != 0 && buf.targets_render + 1 == renderer->frames_rendered();
-    const std::vector<IndexRange> all_rows{{0, rows}};
-    const std::vector<IndexRange>& runs = patch ? renderer->rendered_rows() : all_rows;
+    // In pieces, one parallel loop over them all (the rendered rows are thousands of short runs).
+    const std::vector<IndexRange> pieces = pieces_of(patch ? renderer->rendered_rows() : std::vector<IndexRange>{{0, rows}}, 16384);
     buf.targets_render = 0;  // until the copy below is whole
     buf.targets.resize(targets.size());
-    for (const IndexRange& run : runs) {
-#pragma omp parallel for if (run.end - run.begin > 32768)
-      for (std::int64_t r = run.begin; r < run.end; ++r)
+#pragma omp parallel for schedule(dynamic, 64) if (range_count(pieces) > 32768)
+    for (std::int64_t k = 0; k < static_cast<std::int64_t>(pieces.size()); ++k)
+      for (std::int64_t r = pieces[static_cast<size_t>(k)].begin; r < pieces[static_cast<size_t>(k)].end; ++r)
         for (int c = 0; c < C; ++c) buf.targets[static_cast<size_t>(r * C + c)] = targets[static_cast<size_t>(c * rows + r)];
-    }
     if (renderer) buf.targets_render = renderer->frames_rendered();
   }
   // skip_unchanged: the block of what the changed target rows see, when this solve can take one.
