@@ -28,6 +28,10 @@ namespace fro::daemon {
 namespace fs = std::filesystem;
 
 namespace {
+// stream.start "patched": layer pixels the blend's changed region grows by (the solved layers carry
+// an edge's defocus compensation a few pixels beyond it; fro bench --realtime-patch-margin's default).
+constexpr int kStreamPatchMarginPx = 2;
+
 
 using Clock = std::chrono::steady_clock;
 
@@ -712,21 +716,49 @@ Result<StreamSetup> RigWorkbench::stream(const StreamStartRequest& request) {
   };
   // stream.start: "previous" warm-starts from the last solved frame; "blend" (no warm layers: the
   // options' auto start) starts every frame from its own blend, so a moving object leaves no ghost;
-  // "auto" warm-starts only while the scene is the last solved frame's, pixel for pixel.
+  // "auto" warm-starts only while the scene is the last solved frame's, pixel for pixel; "patched"
+  // starts a changed frame from the last solved layers with its own blend where the blend changed
+  // (solver::patched_warm_start: no ghost) and updates only what the changed rows see
+  // (SolveOptions::skip_unchanged), and solves an unchanged frame in full from the last layers, as
+  // auto does (docs/DAEMON.md, "The streaming pipeline", has the figures).
   const std::string start = c.stream.start;
-  setup.stages.solve = [solver, start](StreamFrame& f, const StreamFrame* previous) -> Status {
+  // patched: the blend of the last solved frame's scene, kept by the solve stage (one thread).
+  struct LastBlend {
+    std::shared_ptr<const solver::Scene> scene;
+    std::vector<cv::Mat> blend;
+  };
+  auto last_blend = std::make_shared<LastBlend>();
+  const optics::LayerStack stack = spec.stack;
+  setup.stages.solve = [solver, start, last_blend, stack](StreamFrame& f, const StreamFrame* previous) -> Status {
     auto scene = std::any_cast<std::shared_ptr<const solver::Scene>>(f.targets);
     bool warm = start != "blend" && previous && !previous->layers.empty();
-    if (warm && start == "auto") {
-      const auto* before = std::any_cast<std::shared_ptr<const solver::Scene>>(&previous->targets);
-      warm = before && *before && (*before == scene || solver::scene_changed_fraction(**before, *scene) == 0);
+    const auto* before = previous ? std::any_cast<std::shared_ptr<const solver::Scene>>(&previous->targets) : nullptr;
+    const bool unchanged = warm && before && *before && (*before == scene || solver::scene_changed_fraction(**before, *scene) == 0);
+    if (start == "auto") warm = unchanged;
+    const std::vector<cv::Mat>* from = warm ? &previous->layers : nullptr;
+    std::vector<cv::Mat> blend, patched;
+    if (start == "patched") {
+      const bool have_last = warm && before && *before && last_blend->scene == *before;
+      if (unchanged && have_last) {
+        blend = last_blend->blend;  // the same scene, the same blend
+      } else if (have_last) {
+        FRO_ASSIGN_OR_RETURN(blend, solver::update_linear_blend(**before, last_blend->blend, *scene, stack));
+        FRO_ASSIGN_OR_RETURN(patched, solver::patched_warm_start(previous->layers, last_blend->blend, blend, kStreamPatchMarginPx));
+        from = &patched;
+      } else {
+        FRO_ASSIGN_OR_RETURN(blend, solver::linear_blend(*scene, stack));
+        if (!unchanged) from = nullptr;  // a changed frame with no blend of the last one: its own blend
+      }
+      solver->set_skip_unchanged(from == &patched);
     }
-    Result<solver::SolveResult> r = solver->solve(*scene, warm ? &previous->layers : nullptr);
+    Result<solver::SolveResult> r = solver->solve(*scene, from);
     if (!r.ok()) return r.status();
     if (r->summary.termination == solver::Termination::kCancelled) return Cancelled("stream: solve abandoned at the stop");
+    if (start == "patched") *last_blend = {scene, std::move(blend)};
     f.layers = std::move(r->layers);
     f.iterations = r->summary.iterations;
     f.residual = r->summary.residual_history.empty() ? 0.0 : r->summary.residual_history.back();
+    f.block_update = r->summary.block_update;
     return Status::Ok();
   };
   setup.stages.on_stop = [stopping] { stopping->store(true); };

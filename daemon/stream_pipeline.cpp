@@ -36,7 +36,7 @@ Status validate(const StreamOptions& o) {
 nlohmann::json FrameReport::to_json() const {
   return {{"class", "FRAME"}, {"index", index}, {"latency_ms", latency_ms}, {"solve_ms", solve_ms},
           {"residual", std::isfinite(residual) ? nlohmann::json(residual) : nlohmann::json(nullptr)},
-          {"iterations", iterations}, {"fps", fps}};
+          {"iterations", iterations}, {"block_update", block_update}, {"fps", fps}};
 }
 
 nlohmann::json StreamStats::to_json() const {
@@ -55,6 +55,7 @@ nlohmann::json StreamStats::to_json() const {
           {"latency_ms", {{"mean", latency_ms_mean}, {"p95", latency_ms_p95}, {"max", latency_ms_max}}},
           {"residual", {{"mean", residual_mean}, {"last", residual_last}}},
           {"solve_ms_mean", solve_ms_mean},
+          {"block_frames", block_frames},
           {"last_error", last_error}};
 }
 
@@ -271,6 +272,7 @@ void StreamPipeline::run_present() {
     report.solve_ms = frame->solve_ms;
     report.residual = frame->residual;
     report.iterations = frame->iterations;
+    report.block_update = frame->block_update;
     {
       std::lock_guard lock(stats_mutex_);
       ++stats_.slots;
@@ -287,6 +289,7 @@ void StreamPipeline::run_present() {
         stats_.residual_last = report.residual;
       }
       solve_ms_sum_ += report.solve_ms;
+      if (report.block_update) ++stats_.block_frames;
     }
     if (on_frame_) on_frame_(report);
   }

@@ -41,6 +41,7 @@ struct StreamFrame {
   double residual = std::numeric_limits<double>::quiet_NaN();  // the solver's weighted RMS residual
   int iterations = 0;
   double solve_ms = 0;
+  bool block_update = false;  // the solve updated only what the changed rows see (SolveOptions::skip_unchanged)
 };
 
 struct StreamStages {
@@ -71,6 +72,7 @@ struct FrameReport {
   double solve_ms = 0;
   double residual = 0;
   int iterations = 0;
+  bool block_update = false;  // StreamFrame::block_update
   double fps = 0;  // new frames presented per second over the last second
   nlohmann::json to_json() const;
 };
@@ -88,6 +90,7 @@ struct StreamStats {
   double latency_ms_mean = 0, latency_ms_p95 = 0, latency_ms_max = 0;
   double residual_mean = 0, residual_last = 0;
   double solve_ms_mean = 0;
+  uint64_t block_frames = 0;  // presented frames whose solve updated a block only
   std::string last_error;
   uint64_t dropped() const { return dropped_before_targets + dropped_before_solve + dropped_before_align + dropped_before_present; }
   nlohmann::json to_json() const;

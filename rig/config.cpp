@@ -257,7 +257,7 @@ Result<RigConfig> parse_rig_config(const nlohmann::json& json, const std::string
       c.stream.pupil_samples = s.integer_or("pupil_samples", c.stream.pupil_samples, {1, 64});
       c.stream.iterations = s.integer_or("iters", c.stream.iterations, {0, 10000});
       c.stream.start = s.string_or("start", c.stream.start);
-      s.check_choice("start", c.stream.start, {"auto", "blend", "previous"});
+      s.check_choice("start", c.stream.start, {"auto", "blend", "previous", "patched"});
       c.stream.targets = s.string_or("targets", c.stream.targets);
       s.check_choice("targets", c.stream.targets, {"fast", "exact"});
       FRO_RETURN_IF_ERROR(s.finish().with_context(what));

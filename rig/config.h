@@ -80,8 +80,12 @@ struct StreamConfig {
   // Where each frame's solve starts: "previous" (the last solved frame's layers: a still scene goes
   // on converging frame after frame, but a moving object ghosts where it was), "blend" (the frame's
   // own linear blend: no ghost; the blend costs about 12 % of the rate at the realtime size,
-  // docs/PERFORMANCE.md), or "auto": previous while the scene is unchanged, blend when it changed.
-  std::string start = "auto";
+  // docs/PERFORMANCE.md), "auto": previous while the scene is unchanged, blend when it changed, or
+  // "patched" (the default): previous while unchanged; when changed, previous with the frame's own
+  // blend where the blend changed, and only what the changed rows see updated. Why the default: a
+  // moving object on a still background solved 1.5x faster than auto with a lower residual, a still
+  // scene gets auto's layers bit for bit (docs/DAEMON.md, "The streaming pipeline").
+  std::string start = "patched";
   // The target retinal images: "fast" (each scene plane blurred and warped by the fast model, as
   // the solver's realtime preset does) or "exact" (traced; several times the cost of the
   // iterations at the stream's size).

@@ -559,6 +559,7 @@ Solver::~Solver() = default;
 const ForwardModel* Solver::model() const { return impl_->model.get(); }
 const ProblemSpec& Solver::spec() const { return impl_->spec; }
 const SolveOptions& Solver::options() const { return impl_->options; }
+void Solver::set_skip_unchanged(bool on) { impl_->options.skip_unchanged = on; }
 
 Result<std::unique_ptr<Solver>> Solver::create(const ProblemSpec& spec, const SolveOptions& options) {
   const double t0 = now_s();

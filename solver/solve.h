@@ -175,6 +175,10 @@ class Solver {
   const ForwardModel* model() const;  // null for blend
   const ProblemSpec& spec() const;
   const SolveOptions& options() const;
+  // SolveOptions::skip_unchanged for the solves from now on. Why: a stream of a moving scene takes
+  // its changed frames as blocks, and solves a still frame in full so that it goes on converging
+  // everywhere (the daemon's stream.start "patched").
+  void set_skip_unchanged(bool on);
 
  private:
   Solver();

@@ -1,6 +1,7 @@
 // The daemon's own binding of the modules to the rig (RigWorkbench) on the simulated rig: jobs run
 // one after another on the same camera, as in a bench session, and each must see the rig as the
 // standalone command (`fro calibrate`) does.
+#include <algorithm>
 #include <atomic>
 #include <filesystem>
 #include <optional>
@@ -86,7 +87,8 @@ TEST(RigWorkbench, ColourCalibrationAndSweepAfterTheAxisCalibrationSeeTheWholeSe
 
 // stream.start: the layers of frame `last` of a stream of the builtin scene (still or animated),
 // every frame from `first` on solved after the one before it, as the pipeline does.
-std::vector<cv::Mat> streamed_layers(const std::string& start, const std::string& source, uint64_t first, uint64_t last) {
+std::vector<cv::Mat> streamed_layers(const std::string& start, const std::string& source, uint64_t first, uint64_t last,
+                                     std::vector<bool>* block_updates = nullptr) {
   rig::RigConfig config = quick_config();
   config.stream.start = start;
   config.stream.retina_width_px = 175;
@@ -115,6 +117,7 @@ std::vector<cv::Mat> streamed_layers(const std::string& start, const std::string
     EXPECT_TRUE(setup->stages.targets(f).ok());
     const Status solved = setup->stages.solve(f, previous ? &*previous : nullptr);
     EXPECT_TRUE(solved.ok()) << solved.to_string();
+    if (block_updates) block_updates->push_back(f.block_update);
     previous = std::move(f);
   }
   return previous ? previous->layers : std::vector<cv::Mat>{};
@@ -129,9 +132,10 @@ bool same_layers(const std::vector<cv::Mat>& a, const std::vector<cv::Mat>& b) {
 
 // The blend start makes each frame of a moving scene independent of the frames before it, so
 // nothing of where the object was survives (the warm start's ghost); "previous" carries them on;
-// the default, auto, starts a changed frame from its blend and warm-starts an unchanged one.
+// auto starts a changed frame from its blend and warm-starts an unchanged one (the default,
+// patched, is the next test's).
 TEST(RigWorkbench, AStreamStartsAChangedFrameFromItsOwnBlendUnlessToldToWarmStart) {
-  EXPECT_EQ(rig::default_config().stream.start, "auto");
+  EXPECT_EQ(rig::default_config().stream.start, "patched");
   const std::vector<cv::Mat> alone = streamed_layers("blend", "animated", 3, 3);
   ASSERT_FALSE(alone.empty());
   EXPECT_TRUE(same_layers(alone, streamed_layers("blend", "animated", 0, 3)));
@@ -144,6 +148,36 @@ TEST(RigWorkbench, AStreamStartsAChangedFrameFromItsOwnBlendUnlessToldToWarmStar
   const std::vector<cv::Mat> still_warm = streamed_layers("previous", "still", 0, 3);
   EXPECT_TRUE(same_layers(still_warm, streamed_layers("auto", "still", 0, 3)));
   EXPECT_FALSE(same_layers(still_warm, streamed_layers("blend", "still", 0, 3)));
+}
+
+// patched: a changed frame starts from the last layers with its own blend where the blend changed,
+// and updates only what its changed rows see; an unchanged one is solved in full as auto does.
+TEST(RigWorkbench, APatchedStreamTakesBlocksForChangedFramesAndLeavesNoGhost) {
+  std::vector<bool> blocks;
+  const std::vector<cv::Mat> patched = streamed_layers("patched", "animated", 0, 4, &blocks);
+  ASSERT_EQ(blocks.size(), 5u);
+  // Frame 0 has no start, frame 1's targets are the renderer's first (rendered in full); from
+  // frame 2 on a changed frame takes a block.
+  EXPECT_FALSE(blocks[0]);
+  EXPECT_FALSE(blocks[1]);
+  EXPECT_TRUE(blocks[2] && blocks[3] && blocks[4]);
+  // No ghost: nearer the frame's own blend start (no memory of where the picture was) than the
+  // plain warm start is.
+  const std::vector<cv::Mat> blend = streamed_layers("blend", "animated", 0, 4);
+  const std::vector<cv::Mat> warm = streamed_layers("previous", "animated", 0, 4);
+  ASSERT_EQ(patched.size(), blend.size());
+  ASSERT_EQ(warm.size(), blend.size());
+  double to_blend = 0, warm_to_blend = 0;
+  for (size_t j = 0; j < blend.size(); ++j) {
+    to_blend += cv::norm(patched[j], blend[j], cv::NORM_L2);
+    warm_to_blend += cv::norm(warm[j], blend[j], cv::NORM_L2);
+  }
+  EXPECT_LT(to_blend, 0.5 * warm_to_blend) << to_blend << " against " << warm_to_blend;
+
+  // A still scene: every frame unchanged after the first, solved in full from the last layers.
+  blocks.clear();
+  EXPECT_TRUE(same_layers(streamed_layers("patched", "still", 0, 3, &blocks), streamed_layers("auto", "still", 0, 3)));
+  EXPECT_EQ(std::count(blocks.begin(), blocks.end(), true), 0);
 }
 
 }  // namespace
