@@ -16,14 +16,25 @@ double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock:
 
 bool same_chief_ray(const View& a, const View& b) { return a.pupil == b.pupil && a.rotation == b.rotation; }
 
-// The plane's channels as the targets take them: the mean for one channel of a colour plane, the
-// grey channel repeated for three channels of a grey plane.
-std::vector<cv::Mat> target_channels(const cv::Mat& color, int channels) {
-  std::vector<cv::Mat> ch;
-  cv::split(color, ch);
-  if (channels == 1 && ch.size() == 3) ch = {(ch[0] + ch[1] + ch[2]) / 3.0};
-  if (channels == 3 && ch.size() == 1) ch = {ch[0], ch[0], ch[0]};
-  return ch;
+// images[1 + c] = the plane's channel c as the targets take it, times alpha (images[0]; the image
+// sizes and types as given): the mean for one channel of a colour plane, the grey channel repeated
+// for three channels of a grey plane. One pass over the rows, in parallel. Why: split, mean and a
+// mul per channel were five passes and four new images per changed plane and frame, 1.2 ms of a
+// realtime frame's 6.7 ms of targets (docs/PERFORMANCE.md, session 10).
+void premultiplied_channels(const cv::Mat& color, int channels, std::vector<cv::Mat>& images) {
+  const int in = color.channels();
+#pragma omp parallel for schedule(static) if (color.total() > 65536)
+  for (int r = 0; r < color.rows; ++r) {
+    const float* a = images[0].ptr<float>(r);
+    const float* px = color.ptr<float>(r);
+    float* out[3] = {images[1].ptr<float>(r), channels > 1 ? images[2].ptr<float>(r) : nullptr, channels > 2 ? images[3].ptr<float>(r) : nullptr};
+    for (int x = 0; x < color.cols; ++x) {
+      const float* v = px + static_cast<std::ptrdiff_t>(x) * in;
+      if (channels == 1) out[0][x] = (in == 3 ? (v[0] + v[1] + v[2]) / 3.f : v[0]) * a[x];
+      else
+        for (int c = 0; c < 3; ++c) out[c][x] = v[in == 3 ? c : 0] * a[x];
+    }
+  }
 }
 
 bool all_transparent(const ScenePlane& p) { return !p.alpha.empty() && cv::countNonZero(p.alpha > 0) == 0; }
@@ -187,10 +198,11 @@ Status FastTargetRenderer::prepare_plane(const ScenePlane& p, PlaneState* st) co
 Status FastTargetRenderer::render_plane(const ScenePlane& p, int channels, PlaneState* st,
                                         const std::vector<std::vector<std::int32_t>>* rows_of_family) const {
   const std::int64_t R = rows_per_view(), rows = this->rows();
+  // The plane's alpha, then its premultiplied channels (continuous, as the model reads them).
   const cv::Mat alpha = p.alpha.empty() ? cv::Mat(p.color.size(), CV_32FC1, cv::Scalar(1)) : p.alpha;
   std::vector<cv::Mat> images{alpha.isContinuous() ? alpha : alpha.clone()};
-  const std::vector<cv::Mat> ch = target_channels(p.color, channels);
-  for (int c = 0; c < channels; ++c) images.push_back(ch[static_cast<size_t>(c)].mul(alpha));  // continuous: a new matrix
+  for (int c = 0; c < channels; ++c) images.emplace_back(p.color.size(), CV_32FC1);
+  premultiplied_channels(p.color, channels, images);
   if (st->seen.size() != images.size()) st->seen.assign(images.size(), {});
   for (auto& s : st->seen)
     if (static_cast<std::int64_t>(s.size()) != rows) s.assign(static_cast<size_t>(rows), 0.f);

@@ -86,6 +86,41 @@ TEST(FastTargets, AFrontPlaneOccludesTheOneBehindIt) {
   }
 }
 
+// Colour planes with alpha: each channel premultiplied by the front plane's alpha, and one target
+// channel of a colour scene is the mean of its three, as the traced targets take them.
+TEST(FastTargets, AColourFrontPlaneOccludesByItsAlphaInThreeChannelsAndInTheirMean) {
+  ProblemSpec spec = small_spec();
+  spec.gazes = {{0, 0}};
+  spec.focal_depths_d = {1.0};
+  const auto views = views_of(spec);
+  Scene scene;
+  ScenePlane front, back;
+  front.color = cv::Mat(32, 64, CV_32FC3, cv::Scalar(0.9, 0.5, 0.1));
+  front.alpha = cv::Mat(32, 64, CV_32FC1, cv::Scalar(0));
+  front.alpha(cv::Rect(0, 0, 32, 32)).setTo(1);
+  front.depth_d = 1.2;
+  back.color = cv::Mat(32, 64, CV_32FC3, cv::Scalar(0.2, 0.4, 0.6));
+  back.depth_d = 0.8;
+  scene.planes = {back, front};
+  const std::int64_t rows = 64 * 32;
+  for (int channels : {3, 1}) {
+    std::vector<float> fast;
+    ASSERT_TRUE(detail::render_scene_targets_fast(scene, detail::rig_fov(spec.stack), views, spec.retina, {}, channels, fast).ok());
+    const std::vector<float> exact = traced(scene, spec, views, channels);
+    ASSERT_EQ(fast.size(), exact.size());
+    const std::vector<float> left = channels == 3 ? std::vector<float>{0.9f, 0.5f, 0.1f} : std::vector<float>{0.5f};
+    const std::vector<float> right = channels == 3 ? std::vector<float>{0.2f, 0.4f, 0.6f} : std::vector<float>{0.4f};
+    for (int c = 0; c < channels; ++c)
+      for (int r : {8, 16, 24}) {
+        const std::int64_t l = c * rows + r * 64 + 8, rr = c * rows + r * 64 + 56;
+        EXPECT_NEAR(fast[l], left[c], 0.02f) << channels << " channels, channel " << c;
+        EXPECT_NEAR(fast[rr], right[c], 0.02f) << channels << " channels, channel " << c;
+        EXPECT_NEAR(fast[l], exact[l], 0.02f);
+        EXPECT_NEAR(fast[rr], exact[rr], 0.02f);
+      }
+  }
+}
+
 TEST(FastTargets, AnEmptySliceAddsNothing) {
   ProblemSpec spec = small_spec();
   const auto views = views_of(spec);
