@@ -59,66 +59,53 @@ TEST(FastTargets, AnOpaquePlaneMatchesTheTracedTargets) {
   EXPECT_GT(rms, 0.0);  // an approximation, not the same renderer
 }
 
-TEST(FastTargets, AFrontPlaneOccludesTheOneBehindIt) {
+// Front (1.2 D): opaque on the left half of a 64 x 32 field; back (0.8 D): everywhere. Images of
+// `type` (CV_32FC1 or CV_32FC3) and one colour each.
+Scene half_occluded_scene(int type, const cv::Scalar& front_colour, const cv::Scalar& back_colour) {
+  Scene scene;
+  ScenePlane front, back;
+  front.color = cv::Mat(32, 64, type, front_colour);
+  front.alpha = cv::Mat(32, 64, CV_32FC1, cv::Scalar(0));
+  front.alpha(cv::Rect(0, 0, 32, 32)).setTo(1);
+  front.depth_d = 1.2;
+  back.color = cv::Mat(32, 64, type, back_colour);
+  back.depth_d = 0.8;
+  scene.planes = {back, front};  // file order does not matter: front to back by depth
+  return scene;
+}
+
+// Far from the front plane's edge, fast and traced targets agree with the plane that is seen (near
+// it the fast one is approximate): channel c is left[c] on the left, right[c] on the right.
+void expect_occlusion(const Scene& scene, int channels, const std::vector<float>& left, const std::vector<float>& right) {
   ProblemSpec spec = small_spec();
   spec.gazes = {{0, 0}};
   spec.focal_depths_d = {1.0};
   const auto views = views_of(spec);
-  // Front (1.2 D): opaque on the left half, bright; back (0.8 D): dark everywhere.
-  Scene scene;
-  ScenePlane front, back;
-  front.color = cv::Mat(32, 64, CV_32FC1, cv::Scalar(0.9));
-  front.alpha = cv::Mat(32, 64, CV_32FC1, cv::Scalar(0));
-  front.alpha(cv::Rect(0, 0, 32, 32)).setTo(1);
-  front.depth_d = 1.2;
-  back.color = cv::Mat(32, 64, CV_32FC1, cv::Scalar(0.2));
-  back.depth_d = 0.8;
-  scene.planes = {back, front};  // file order does not matter: front to back by depth
   std::vector<float> fast;
-  ASSERT_TRUE(detail::render_scene_targets_fast(scene, detail::rig_fov(spec.stack), views, spec.retina, {}, 1, fast).ok());
-  const std::vector<float> exact = traced(scene, spec, views, 1);
-  // Far from the edge both agree with the plane that is seen; near it the fast one is approximate.
-  for (int r : {8, 16, 24}) {
-    EXPECT_NEAR(fast[r * 64 + 8], 0.9f, 0.02f);
-    EXPECT_NEAR(fast[r * 64 + 56], 0.2f, 0.02f);
-    EXPECT_NEAR(fast[r * 64 + 8], exact[r * 64 + 8], 0.02f);
-    EXPECT_NEAR(fast[r * 64 + 56], exact[r * 64 + 56], 0.02f);
-  }
+  ASSERT_TRUE(detail::render_scene_targets_fast(scene, detail::rig_fov(spec.stack), views, spec.retina, {}, channels, fast).ok());
+  const std::vector<float> exact = traced(scene, spec, views, channels);
+  ASSERT_EQ(fast.size(), exact.size());
+  const std::int64_t rows = 64 * 32;
+  for (int c = 0; c < channels; ++c)
+    for (int r : {8, 16, 24}) {
+      const std::int64_t l = c * rows + r * 64 + 8, rr = c * rows + r * 64 + 56;
+      EXPECT_NEAR(fast[l], left[c], 0.02f) << channels << " channels, channel " << c;
+      EXPECT_NEAR(fast[rr], right[c], 0.02f) << channels << " channels, channel " << c;
+      EXPECT_NEAR(fast[l], exact[l], 0.02f);
+      EXPECT_NEAR(fast[rr], exact[rr], 0.02f);
+    }
+}
+
+TEST(FastTargets, AFrontPlaneOccludesTheOneBehindIt) {
+  expect_occlusion(half_occluded_scene(CV_32FC1, cv::Scalar(0.9), cv::Scalar(0.2)), 1, {0.9f}, {0.2f});
 }
 
 // Colour planes with alpha: each channel premultiplied by the front plane's alpha, and one target
 // channel of a colour scene is the mean of its three, as the traced targets take them.
 TEST(FastTargets, AColourFrontPlaneOccludesByItsAlphaInThreeChannelsAndInTheirMean) {
-  ProblemSpec spec = small_spec();
-  spec.gazes = {{0, 0}};
-  spec.focal_depths_d = {1.0};
-  const auto views = views_of(spec);
-  Scene scene;
-  ScenePlane front, back;
-  front.color = cv::Mat(32, 64, CV_32FC3, cv::Scalar(0.9, 0.5, 0.1));
-  front.alpha = cv::Mat(32, 64, CV_32FC1, cv::Scalar(0));
-  front.alpha(cv::Rect(0, 0, 32, 32)).setTo(1);
-  front.depth_d = 1.2;
-  back.color = cv::Mat(32, 64, CV_32FC3, cv::Scalar(0.2, 0.4, 0.6));
-  back.depth_d = 0.8;
-  scene.planes = {back, front};
-  const std::int64_t rows = 64 * 32;
-  for (int channels : {3, 1}) {
-    std::vector<float> fast;
-    ASSERT_TRUE(detail::render_scene_targets_fast(scene, detail::rig_fov(spec.stack), views, spec.retina, {}, channels, fast).ok());
-    const std::vector<float> exact = traced(scene, spec, views, channels);
-    ASSERT_EQ(fast.size(), exact.size());
-    const std::vector<float> left = channels == 3 ? std::vector<float>{0.9f, 0.5f, 0.1f} : std::vector<float>{0.5f};
-    const std::vector<float> right = channels == 3 ? std::vector<float>{0.2f, 0.4f, 0.6f} : std::vector<float>{0.4f};
-    for (int c = 0; c < channels; ++c)
-      for (int r : {8, 16, 24}) {
-        const std::int64_t l = c * rows + r * 64 + 8, rr = c * rows + r * 64 + 56;
-        EXPECT_NEAR(fast[l], left[c], 0.02f) << channels << " channels, channel " << c;
-        EXPECT_NEAR(fast[rr], right[c], 0.02f) << channels << " channels, channel " << c;
-        EXPECT_NEAR(fast[l], exact[l], 0.02f);
-        EXPECT_NEAR(fast[rr], exact[rr], 0.02f);
-      }
-  }
+  const Scene scene = half_occluded_scene(CV_32FC3, cv::Scalar(0.9, 0.5, 0.1), cv::Scalar(0.2, 0.4, 0.6));
+  expect_occlusion(scene, 3, {0.9f, 0.5f, 0.1f}, {0.2f, 0.4f, 0.6f});
+  expect_occlusion(scene, 1, {0.5f}, {0.4f});
 }
 
 TEST(FastTargets, AnEmptySliceAddsNothing) {
