@@ -32,7 +32,6 @@ namespace {
 // an edge's defocus compensation a few pixels beyond it; fro bench --realtime-patch-margin's default).
 constexpr int kStreamPatchMarginPx = 2;
 
-
 using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
@@ -747,7 +746,7 @@ Result<StreamSetup> RigWorkbench::stream(const StreamStartRequest& request) {
         from = &patched;
       } else {
         FRO_ASSIGN_OR_RETURN(blend, solver::linear_blend(*scene, stack));
-        if (!unchanged) from = nullptr;  // a changed frame with no blend of the last one: its own blend
+        if (!unchanged) from = &blend;  // no blend of the last frame: this one's own, as the blend start (computed once)
       }
       solver->set_skip_unchanged(from == &patched);
     }
