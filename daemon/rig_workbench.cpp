@@ -732,7 +732,9 @@ Result<StreamSetup> RigWorkbench::stream(const StreamStartRequest& request) {
     auto scene = std::any_cast<std::shared_ptr<const solver::Scene>>(f.targets);
     bool warm = start != "blend" && previous && !previous->layers.empty();
     const auto* before = previous ? std::any_cast<std::shared_ptr<const solver::Scene>>(&previous->targets) : nullptr;
-    const bool unchanged = warm && before && *before && (*before == scene || solver::scene_changed_fraction(**before, *scene) == 0);
+    // Whether the scene is the last solved frame's, pixel for pixel (only auto and patched ask).
+    const bool unchanged = warm && start != "previous" && before && *before &&
+                           (*before == scene || solver::scene_changed_fraction(**before, *scene) == 0);
     if (start == "auto") warm = unchanged;
     const std::vector<cv::Mat>* from = warm ? &previous->layers : nullptr;
     std::vector<cv::Mat> blend, patched;
