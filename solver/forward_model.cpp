@@ -1484,6 +1484,12 @@ class FastModel final : public ForwardModel {
         sx[k] = layers_[static_cast<size_t>(j)].step_x * C, sy[k] = layers_[static_cast<size_t>(j)].step_y * C;
       }
 #ifdef __AVX2__
+      if (C == 3 && nl == 2 && j0 == 0 && L == 2) {
+        // Two layers (the prototype's): the same operations as the loop below, with the taps'
+        // pointers held in registers (the loop over k kept them on the stack: ~1/3 of the warp).
+        warp_two_layers3(img[0], idx[0], fxs[0], fys[0], sx[0], sy[0], img[1], idx[1], fxs[1], fys[1], sx[1], sy[1], r0, r1, yv);
+        continue;
+      }
       if (C == 3) {
         std::int64_t r = r0;
         // A pixel's 3 channels in one 4-float register (the fourth lane reads the next pixel and is
@@ -1518,6 +1524,19 @@ class FastModel final : public ForwardModel {
     }
   }
 #ifdef __AVX2__
+  static void warp_two_layers3(const float* img0, const std::int32_t* idx0, const float* fx0, const float* fy0, std::int32_t sx0,
+                               std::int32_t sy0, const float* img1, const std::int32_t* idx1, const float* fx1, const float* fy1,
+                               std::int32_t sx1, std::int32_t sy1, std::int64_t r0, std::int64_t r1, float* yv) {
+    std::int64_t r = r0;
+    for (; r + 1 < r1; ++r)
+      _mm_storeu_ps(yv + r * 3, _mm_add_ps(sample3(img0, idx0[r], sx0, sy0, fx0[r], fy0[r]), sample3(img1, idx1[r], sx1, sy1, fx1[r], fy1[r])));
+    if (r < r1) {
+      const __m128 acc = _mm_add_ps(sample3(img0, idx0[r], sx0, sy0, fx0[r], fy0[r]), sample3(img1, idx1[r], sx1, sy1, fx1[r], fy1[r]));
+      float* out = yv + r * 3;
+      _mm_storel_pi(reinterpret_cast<__m64*>(out), acc);
+      _mm_store_ss(out + 2, _mm_movehl_ps(acc, acc));
+    }
+  }
   // sample() of the 3 channels of a pixel at once (the fourth lane: don't care).
   static __m128 sample3(const float* img, std::int32_t index, std::int32_t sx3, std::int32_t sy3, float fx, float fy) {
     const float* p = img + static_cast<std::int64_t>(index) * 3;
@@ -1537,15 +1556,25 @@ class FastModel final : public ForwardModel {
   static void splat_family3(float* const* ims, const float* const* yvs, size_t nv, const std::int32_t* idx, const float* fx,
                             const float* fy, std::int64_t R, std::int32_t sy) {
     const std::int64_t syc = static_cast<std::int64_t>(sy) * 3;
+    // The weights and values are built with broadcasts and one permute rather than element by element
+    // (those inserts all queue on one shuffle port: the splat ran 10 % slower). The same products:
+    // lanes 0-2 of fma(tx, -1, 1) are 1 - tx, lanes 3-5 are tx, lanes 6-7 are 0.
+    const __m256 one_minus = _mm256_setr_ps(1, 1, 1, 0, 0, 0, 0, 0), sign = _mm256_setr_ps(-1, -1, -1, 1, 1, 1, 0, 0);
+    const __m256 ones = _mm256_set1_ps(1.f);
+    const __m256i pick = _mm256_setr_epi32(0, 1, 2, 0, 1, 2, 0, 0);
+    const __m256 first_six = _mm256_castsi256_ps(_mm256_setr_epi32(-1, -1, -1, -1, -1, -1, 0, 0));
     for (std::int64_t r = 0; r < R; ++r) {
-      const float tx = fx[r], ty = fy[r];
-      const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
-      const __m256 top = _mm256_setr_ps(w00, w00, w00, w01, w01, w01, 0.f, 0.f);
-      const __m256 bot = _mm256_setr_ps(w10, w10, w10, w11, w11, w11, 0.f, 0.f);
+      const __m256 x_weights = _mm256_fmadd_ps(_mm256_broadcast_ss(fx + r), sign, one_minus);
+      const __m256 ty = _mm256_broadcast_ss(fy + r);
+      const __m256 top = _mm256_mul_ps(x_weights, _mm256_sub_ps(ones, ty));
+      const __m256 bot = _mm256_mul_ps(x_weights, ty);
       const std::int64_t at = static_cast<std::int64_t>(idx[r]) * 3;
+      const bool last = r + 1 == R;  // its fourth float may lie past y
       for (size_t k = 0; k < nv; ++k) {
         const float* v = yvs[k] + r * 3;
-        const __m256 val = _mm256_setr_ps(v[0], v[1], v[2], v[0], v[1], v[2], 0.f, 0.f);
+        _mm_prefetch(reinterpret_cast<const char*>(v + 3 * 96), _MM_HINT_T0);
+        const __m256 val = last ? _mm256_setr_ps(v[0], v[1], v[2], v[0], v[1], v[2], 0.f, 0.f)
+                                : _mm256_and_ps(_mm256_permutevar8x32_ps(_mm256_castps128_ps256(_mm_loadu_ps(v)), pick), first_six);
         float* p = ims[k] + at;
         _mm256_storeu_ps(p, _mm256_fmadd_ps(top, val, _mm256_loadu_ps(p)));
         _mm256_storeu_ps(p + syc, _mm256_fmadd_ps(bot, val, _mm256_loadu_ps(p + syc)));
