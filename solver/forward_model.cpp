@@ -1528,6 +1528,16 @@ class FastModel final : public ForwardModel {
                                std::int32_t sy0, const float* img1, const std::int32_t* idx1, const float* fx1, const float* fy1,
                                std::int32_t sx1, std::int32_t sy1, std::int64_t r0, std::int64_t r1, float* yv) {
     std::int64_t r = r0;
+    // Two rows at a time in the two halves of 8-float registers (the same operations lane by lane).
+    const __m256i halves = _mm256_setr_epi32(0, 0, 0, 0, 1, 1, 1, 1), packed = _mm256_setr_epi32(0, 1, 2, 4, 5, 6, 7, 7);
+    for (; r + 2 <= r1; r += 2) {
+      const __m256 acc = _mm256_add_ps(sample3x2(img0, idx0 + r, sx0, sy0, fx0 + r, fy0 + r, halves),
+                                       sample3x2(img1, idx1 + r, sx1, sy1, fx1 + r, fy1 + r, halves));
+      const __m256 six = _mm256_permutevar8x32_ps(acc, packed);
+      float* out = yv + r * 3;
+      _mm_storeu_ps(out, _mm256_castps256_ps128(six));
+      _mm_storel_pi(reinterpret_cast<__m64*>(out + 4), _mm256_extractf128_ps(six, 1));
+    }
     for (; r + 1 < r1; ++r)
       _mm_storeu_ps(yv + r * 3, _mm_add_ps(sample3(img0, idx0[r], sx0, sy0, fx0[r], fy0[r]), sample3(img1, idx1[r], sx1, sy1, fx1[r], fy1[r])));
     if (r < r1) {
@@ -1536,6 +1546,19 @@ class FastModel final : public ForwardModel {
       _mm_storel_pi(reinterpret_cast<__m64*>(out), acc);
       _mm_store_ss(out + 2, _mm_movehl_ps(acc, acc));
     }
+  }
+  // sample3() of rows r and r + 1 in the low and high halves.
+  static __m256 sample3x2(const float* img, const std::int32_t* index, std::int32_t sx3, std::int32_t sy3, const float* fx,
+                          const float* fy, __m256i halves) {
+    const float* p = img + static_cast<std::int64_t>(index[0]) * 3;
+    const float* q = img + static_cast<std::int64_t>(index[1]) * 3;
+    const __m256 p00 = _mm256_loadu2_m128(q, p), p01 = _mm256_loadu2_m128(q + sx3, p + sx3),
+                 p10 = _mm256_loadu2_m128(q + sy3, p + sy3), p11 = _mm256_loadu2_m128(q + sy3 + sx3, p + sy3 + sx3);
+    const __m256 vx = _mm256_permutevar8x32_ps(_mm256_castps128_ps256(_mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(fx)))), halves);
+    const __m256 vy = _mm256_permutevar8x32_ps(_mm256_castps128_ps256(_mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(fy)))), halves);
+    const __m256 top = _mm256_fmadd_ps(vx, _mm256_sub_ps(p01, p00), p00);
+    const __m256 bot = _mm256_fmadd_ps(vx, _mm256_sub_ps(p11, p10), p10);
+    return _mm256_fmadd_ps(vy, _mm256_sub_ps(bot, top), top);
   }
   // sample() of the 3 channels of a pixel at once (the fourth lane: don't care).
   static __m128 sample3(const float* img, std::int32_t index, std::int32_t sx3, std::int32_t sy3, float fx, float fy) {
