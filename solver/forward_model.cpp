@@ -9,9 +9,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <memory>
 #include <mutex>
+#include <new>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -1114,17 +1116,17 @@ class FastModel final : public ForwardModel {
         const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
         for (std::int64_t g = g0; g < g1; ++g) {
           const size_t img = static_cast<size_t>(g * L + j);
-          std::vector<float>& a = sc.acc[img];
+          float* a = sc.acc[img].data();
           if (kernels_[img].direct) {
             // Only the touched spans can receive a splat; the correlation reads only those (a block:
             // where its rows splat; FastBlock says why that is enough).
             const auto& spans = blk ? blk->cleared[static_cast<size_t>(j)] : touched_[img];
             for (int r = 0; r < lg.height; ++r)
               if (spans[r].lo <= spans[r].hi)
-                std::fill(a.begin() + (static_cast<std::int64_t>(r) * lg.width + spans[r].lo) * C,
-                          a.begin() + (static_cast<std::int64_t>(r) * lg.width + spans[r].hi + 1) * C, 0.f);
+                std::fill(a + (static_cast<std::int64_t>(r) * lg.width + spans[r].lo) * C,
+                          a + (static_cast<std::int64_t>(r) * lg.width + spans[r].hi + 1) * C, 0.f);
           } else {
-            std::fill(a.begin(), a.end(), 0.f);
+            std::fill(a, a + scratch_image_floats(lg, C), 0.f);
           }
         }
         for (size_t f = 0; f < families_.size(); ++f) {
@@ -1242,13 +1244,31 @@ class FastModel final : public ForwardModel {
     float* data() { return values.get(); }
     const float* data() const { return values.get(); }
   };
+  // An image that starts all zero, from calloc: fresh pages come from the OS already zero, so only
+  // the pages a product writes or reads are ever mapped. Why: the splat images are zero outside
+  // the touched spans, which the adjoint clears itself; zero-filling all of them made the first
+  // adjoint of a solve take 80 ms instead of 6 (offline case, 3 channels: 29.5 MB written by one
+  // thread, every page a fault on this VM).
+  struct ZeroImage {
+    struct Free {
+      void operator()(float* p) const { std::free(p); }
+    };
+    std::unique_ptr<float, Free> values;
+    void allocate(size_t floats) {
+      values.reset(static_cast<float*>(std::calloc(floats, sizeof(float))));
+      if (!values) throw std::bad_alloc();
+    }
+    float* data() { return values.get(); }
+    const float* data() const { return values.get(); }
+  };
   struct Scratch {
     int channels = 1;                  // interleaved channels of every image
     std::vector<FloatImage> blurred;   // [group * L + layer]
     // The adjoint's splat images (zero outside the touched spans) and whole-layer correlations,
     // made by the first adjoint: a model that only applies (the fast targets) never needs them.
     bool adjoint_ready = false;
-    std::vector<std::vector<float>> acc, corr;
+    std::vector<ZeroImage> acc;
+    std::vector<std::vector<float>> corr;
   };
   // Borrows a scratch set for one call (calls from several threads each get their own).
   class ScratchLease {
@@ -1430,7 +1450,7 @@ class FastModel final : public ForwardModel {
     s.corr.resize(G * L);
     for (size_t t = 0; t < G * L; ++t) {
       const LayerGeometry& lg = layers_[t % L];
-      s.acc[t].assign(scratch_image_floats(lg, s.channels), 0.f);
+      s.acc[t].allocate(scratch_image_floats(lg, s.channels));
       if (!kernels_[t].direct) s.corr[t].assign(static_cast<size_t>(lg.width) * lg.height * s.channels, 0.f);
     }
     s.adjoint_ready = true;
