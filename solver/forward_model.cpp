@@ -1691,6 +1691,23 @@ class FastModel final : public ForwardModel {
     int c = span.lo;
     for (; c <= span.hi && c < inner_lo; ++c) edge_column(c);
 #ifdef __AVX__
+    // 64 columns at a time: eight independent sums hide the multiply-add's latency (four left
+    // the correlation waiting on it), each column still summing the taps in list order.
+    for (; c + 64 <= inner_hi + 1; c += 64) {
+      Vec8 a0{}, a1{}, a2{}, a3{}, a4{}, a5{}, a6{}, a7{};
+      for (int k = 0; k < n; ++k) {
+        const Vec8 w = broadcast8(wt[k]);
+        const float* p = ptr[k] + c + dcs[k];
+        a0 += w * load8(p), a1 += w * load8(p + 8), a2 += w * load8(p + 16), a3 += w * load8(p + 24);
+        a4 += w * load8(p + 32), a5 += w * load8(p + 40), a6 += w * load8(p + 48), a7 += w * load8(p + 56);
+      }
+      if (accumulate) {
+        a0 += load8(out + c), a1 += load8(out + c + 8), a2 += load8(out + c + 16), a3 += load8(out + c + 24);
+        a4 += load8(out + c + 32), a5 += load8(out + c + 40), a6 += load8(out + c + 48), a7 += load8(out + c + 56);
+      }
+      store8(out + c, a0), store8(out + c + 8, a1), store8(out + c + 16, a2), store8(out + c + 24, a3);
+      store8(out + c + 32, a4), store8(out + c + 40, a5), store8(out + c + 48, a6), store8(out + c + 56, a7);
+    }
     for (; c + 32 <= inner_hi + 1; c += 32) {
       Vec8 a0{}, a1{}, a2{}, a3{};
       for (int k = 0; k < n; ++k) {
