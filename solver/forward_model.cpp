@@ -1368,26 +1368,33 @@ class FastModel final : public ForwardModel {
     const std::int64_t R = rows_per_view();
     touched_.assign(G * L, {});
     for (size_t t = 0; t < G * L; ++t) touched_[t].assign(static_cast<size_t>(layers_[t % L].height), RowSpan{});
+    // Each tap's pixel row and column are computed once for all the family's focus groups (the
+    // stream's fast targets build a model per changed plane and gaze every frame: this loop, a
+    // division and four span updates per tap and group, was 5 % of the realtime case).
+    std::vector<std::vector<RowSpan>*> groups;
     for (size_t f = 0; f < families_.size(); ++f)
       for (size_t j = 0; j < L; ++j) {
         const LayerGeometry& lg = layers_[j];
         const std::int32_t* idx = tap_index_.data() + (f * L + j) * static_cast<size_t>(R);
         std::vector<char> seen(G, 0);
+        groups.clear();
         for (int v : families_[f]) {
           const size_t g = static_cast<size_t>(view_group_[v]);
-          if (seen[g]) continue;
-          seen[g] = 1;
-          std::vector<RowSpan>& sp = touched_[g * L + j];
-          auto touch = [&](int r, int c) {
-            RowSpan& s = sp[static_cast<size_t>(r)];
-            if (s.lo > s.hi) s.lo = s.hi = c;
-            else s.lo = std::min(s.lo, c), s.hi = std::max(s.hi, c);
-          };
-          for (std::int64_t r = 0; r < R; ++r) {
-            if (idx[r] == lg.zero_index) continue;
-            const int row = idx[r] / lg.width, col = idx[r] % lg.width;
-            const int row2 = row + (lg.step_y ? 1 : 0), col2 = col + (lg.step_x ? 1 : 0);
-            touch(row, col), touch(row, col2), touch(row2, col), touch(row2, col2);
+          if (!seen[g]) seen[g] = 1, groups.push_back(&touched_[g * L + j]);
+        }
+        auto touch = [](RowSpan& s, int lo, int hi) {  // lo <= hi
+          if (s.lo > s.hi) s.lo = lo, s.hi = hi;
+          else s.lo = std::min(s.lo, lo), s.hi = std::max(s.hi, hi);
+        };
+        std::int32_t row = 0, row_begin = 0;  // the last tap's pixel row, and its first index
+        for (std::int64_t r = 0; r < R; ++r) {
+          const std::int32_t i = idx[r];
+          if (i == lg.zero_index) continue;
+          if (i < row_begin || i >= row_begin + lg.width) row = i / lg.width, row_begin = row * lg.width;
+          const int col = i - row_begin, col2 = col + (lg.step_x ? 1 : 0), row2 = row + (lg.step_y ? 1 : 0);
+          for (std::vector<RowSpan>* sp : groups) {
+            touch((*sp)[static_cast<size_t>(row)], col, col2);
+            touch((*sp)[static_cast<size_t>(row2)], col, col2);
           }
         }
       }
