@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <chrono>
+#ifdef __AVX2__
+#include <immintrin.h>
+#endif
 #include <cstring>
 #include <numeric>
 
@@ -66,6 +69,13 @@ bool mark_changes(const cv::Mat& now, const cv::Mat& before, cv::Mat& mask, std:
 // these, so that their rows agree bit for bit.
 inline float add_behind(float acc, float transmit, float seen) { return acc + transmit * seen; }
 inline float let_through(float transmit, float alpha_seen) { return transmit * (1.f - std::clamp(alpha_seen, 0.f, 1.f)); }
+#ifdef __AVX2__
+// std::clamp(v, 0, 1) lane by lane, NaN kept as std::clamp keeps it.
+inline __m256 clamp01(__m256 v) {
+  v = _mm256_blendv_ps(v, _mm256_setzero_ps(), _mm256_cmp_ps(v, _mm256_setzero_ps(), _CMP_LT_OQ));
+  return _mm256_blendv_ps(v, _mm256_set1_ps(1.f), _mm256_cmp_ps(_mm256_set1_ps(1.f), v, _CMP_LT_OQ));
+}
+#endif
 
 }  // namespace
 
@@ -271,19 +281,51 @@ void FastTargetRenderer::composite_rows(const std::vector<RowRun>* runs, int cha
     const RowRun run = (*runs)[static_cast<size_t>(k)];
     for (std::int64_t g0 = run.begin; g0 < run.end; g0 += kBlock) {
       const std::int64_t n = std::min(kBlock, run.end - g0);
-      float acc[3][kBlock] = {}, transmit[kBlock];
-      std::fill(transmit, transmit + n, 1.f);
-      for (const PlaneState* pl : visible) {
-        for (int c = 0; c < channels; ++c) {
-          const float* seen = pl->seen[static_cast<size_t>(1 + c)].data() + g0;
-          for (std::int64_t i = 0; i < n; ++i) acc[c][i] = add_behind(acc[c][i], transmit[i], seen[i]);
-        }
-        const float* alpha_seen = pl->seen[0].data() + g0;
-        for (std::int64_t i = 0; i < n; ++i) transmit[i] = let_through(transmit[i], alpha_seen[i]);
-      }
-      for (int c = 0; c < channels; ++c)
-        for (std::int64_t i = 0; i < n; ++i) t[c * rows + g0 + i] = std::clamp(acc[c][i], 0.f, 1.f);
+      // A whole block with its length known to the compiler: -O2 vectorizes only such loops
+      // (element-wise, so the same bits); this loop ran scalar and was a quarter of a stream's
+      // incremental targets.
+      if (n == kBlock) composite_block<kBlock>(visible, channels, rows, g0, kBlock, t);
+      else composite_block<0>(visible, channels, rows, g0, n, t);
     }
+  }
+}
+
+// Rows [g0, g0 + n) of composite_rows (n <= 64; kN > 0: n == kN).
+template <std::int64_t kN>
+void FastTargetRenderer::composite_block(const std::vector<const PlaneState*>& visible, int channels, std::int64_t rows,
+                                         std::int64_t g0, std::int64_t n_rows, float* t) {
+  constexpr std::int64_t kMax = 64;
+  const std::int64_t n = kN > 0 ? kN : n_rows;
+  float acc[3][kMax] = {}, transmit[kMax];
+  std::fill(transmit, transmit + n, 1.f);
+  // Eight rows at a time where the compiler would not (short runs: most blocks are partial), with
+  // the scalar steps' operations (add_behind's multiply-add is contracted to an fma there too).
+  const std::int64_t n8 = kN > 0 ? 0 : n - n % 8;
+  for (const PlaneState* pl : visible) {
+    for (int c = 0; c < channels; ++c) {
+      const float* seen = pl->seen[static_cast<size_t>(1 + c)].data() + g0;
+      std::int64_t i = 0;
+#ifdef __AVX2__
+      for (; i < n8; i += 8)
+        _mm256_storeu_ps(acc[c] + i, _mm256_fmadd_ps(_mm256_loadu_ps(transmit + i), _mm256_loadu_ps(seen + i), _mm256_loadu_ps(acc[c] + i)));
+#endif
+      for (; i < n; ++i) acc[c][i] = add_behind(acc[c][i], transmit[i], seen[i]);
+    }
+    const float* alpha_seen = pl->seen[0].data() + g0;
+    std::int64_t i = 0;
+#ifdef __AVX2__
+    for (; i < n8; i += 8)
+      _mm256_storeu_ps(transmit + i, _mm256_mul_ps(_mm256_loadu_ps(transmit + i),
+                                                   _mm256_sub_ps(_mm256_set1_ps(1.f), clamp01(_mm256_loadu_ps(alpha_seen + i)))));
+#endif
+    for (; i < n; ++i) transmit[i] = let_through(transmit[i], alpha_seen[i]);
+  }
+  for (int c = 0; c < channels; ++c) {
+    std::int64_t i = 0;
+#ifdef __AVX2__
+    for (; i < n8; i += 8) _mm256_storeu_ps(t + c * rows + g0 + i, clamp01(_mm256_loadu_ps(acc[c] + i)));
+#endif
+    for (; i < n; ++i) t[c * rows + g0 + i] = std::clamp(acc[c][i], 0.f, 1.f);
   }
 }
 
