@@ -280,27 +280,21 @@ void FastTargetRenderer::composite_rows(const std::vector<RowRun>* runs, int cha
   for (std::int64_t k = 0; k < n_runs; ++k) {
     const RowRun run = (*runs)[static_cast<size_t>(k)];
     for (std::int64_t g0 = run.begin; g0 < run.end; g0 += kBlock) {
-      const std::int64_t n = std::min(kBlock, run.end - g0);
-      // A whole block with its length known to the compiler: -O2 vectorizes only such loops
-      // (element-wise, so the same bits); this loop ran scalar and was a quarter of a stream's
-      // incremental targets.
-      if (n == kBlock) composite_block<kBlock>(visible, channels, rows, g0, kBlock, t);
-      else composite_block<0>(visible, channels, rows, g0, n, t);
+      composite_block(visible, channels, rows, g0, std::min(kBlock, run.end - g0), t);
     }
   }
 }
 
-// Rows [g0, g0 + n) of composite_rows (n <= 64; kN > 0: n == kN).
-template <std::int64_t kN>
+// Rows [g0, g0 + n) of composite_rows, n <= 64.
 void FastTargetRenderer::composite_block(const std::vector<const PlaneState*>& visible, int channels, std::int64_t rows,
-                                         std::int64_t g0, std::int64_t n_rows, float* t) {
+                                         std::int64_t g0, std::int64_t n, float* t) {
   constexpr std::int64_t kMax = 64;
-  const std::int64_t n = kN > 0 ? kN : n_rows;
   float acc[3][kMax] = {}, transmit[kMax];
   std::fill(transmit, transmit + n, 1.f);
-  // Eight rows at a time where the compiler would not (short runs: most blocks are partial), with
-  // the scalar steps' operations (add_behind's multiply-add is contracted to an fma there too).
-  const std::int64_t n8 = kN > 0 ? 0 : n - n % 8;
+  // Eight rows at a time, written out: -O2's cost model leaves these loops scalar (most of a
+  // stream's blocks are short runs), and they were a quarter of its incremental targets. The
+  // scalar steps' operations (add_behind's multiply-add is contracted to an fma there too).
+  const std::int64_t n8 = n - n % 8;
   for (const PlaneState* pl : visible) {
     for (int c = 0; c < channels; ++c) {
       const float* seen = pl->seen[static_cast<size_t>(1 + c)].data() + g0;

@@ -1513,7 +1513,7 @@ class FastModel final : public ForwardModel {
 #ifdef __AVX2__
       if (C == 3 && nl == 2 && j0 == 0 && L == 2) {
         // Two layers (the prototype's): the same operations as the loop below, with the taps'
-        // pointers held in registers (the loop over k kept them on the stack: ~1/3 of the warp).
+        // pointers held in registers (the loop over k reloaded them from the stack for every row).
         warp_two_layers3(img[0], idx[0], fxs[0], fys[0], sx[0], sy[0], img[1], idx[1], fxs[1], fys[1], sx[1], sy[1], r0, r1, yv);
         continue;
       }
@@ -1565,9 +1565,7 @@ class FastModel final : public ForwardModel {
       _mm_storeu_ps(out, _mm256_castps256_ps128(six));
       _mm_storel_pi(reinterpret_cast<__m64*>(out + 4), _mm256_extractf128_ps(six, 1));
     }
-    for (; r + 1 < r1; ++r)
-      _mm_storeu_ps(yv + r * 3, _mm_add_ps(sample3(img0, idx0[r], sx0, sy0, fx0[r], fy0[r]), sample3(img1, idx1[r], sx1, sy1, fx1[r], fy1[r])));
-    if (r < r1) {
+    if (r < r1) {  // an odd row count's last row: 3 floats, as the generic loop's last row
       const __m128 acc = _mm_add_ps(sample3(img0, idx0[r], sx0, sy0, fx0[r], fy0[r]), sample3(img1, idx1[r], sx1, sy1, fx1[r], fy1[r]));
       float* out = yv + r * 3;
       _mm_storel_pi(reinterpret_cast<__m64*>(out), acc);
