@@ -1579,8 +1579,9 @@ class FastModel final : public ForwardModel {
     const float* q = img + static_cast<std::int64_t>(index[1]) * 3;
     const __m256 p00 = _mm256_loadu2_m128(q, p), p01 = _mm256_loadu2_m128(q + sx3, p + sx3),
                  p10 = _mm256_loadu2_m128(q + sy3, p + sy3), p11 = _mm256_loadu2_m128(q + sy3 + sx3, p + sy3 + sx3);
-    const __m256 vx = _mm256_permutevar8x32_ps(_mm256_castps128_ps256(_mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(fx)))), halves);
-    const __m256 vy = _mm256_permutevar8x32_ps(_mm256_castps128_ps256(_mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(fy)))), halves);
+    // Two floats by an unaligned 64-bit load (_mm_load_sd would read a double at a float's alignment).
+    const __m256 vx = _mm256_permutevar8x32_ps(_mm256_castps128_ps256(_mm_castsi128_ps(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(fx)))), halves);
+    const __m256 vy = _mm256_permutevar8x32_ps(_mm256_castps128_ps256(_mm_castsi128_ps(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(fy)))), halves);
     const __m256 top = _mm256_fmadd_ps(vx, _mm256_sub_ps(p01, p00), p00);
     const __m256 bot = _mm256_fmadd_ps(vx, _mm256_sub_ps(p11, p10), p10);
     return _mm256_fmadd_ps(vy, _mm256_sub_ps(bot, top), top);
