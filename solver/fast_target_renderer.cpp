@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #ifdef __AVX2__
 #include <immintrin.h>
 #endif
@@ -67,7 +68,8 @@ bool mark_changes(const cv::Mat& now, const cv::Mat& before, cv::Mat& mask, std:
 // Front-to-back compositing, one step: a plane adds its premultiplied colour times what the planes
 // before it let through, and lets through what its (blurred) alpha leaves. Both render paths call
 // these, so that their rows agree bit for bit.
-inline float add_behind(float acc, float transmit, float seen) { return acc + transmit * seen; }
+// add_behind is one fused multiply-add, written out: the vector compositing takes the same.
+inline float add_behind(float acc, float transmit, float seen) { return std::fma(transmit, seen, acc); }
 inline float let_through(float transmit, float alpha_seen) { return transmit * (1.f - std::clamp(alpha_seen, 0.f, 1.f)); }
 #ifdef __AVX2__
 // std::clamp(v, 0, 1) lane by lane, NaN kept as std::clamp keeps it.
@@ -275,7 +277,7 @@ void FastTargetRenderer::composite_rows(const std::vector<RowRun>* runs, int cha
   const std::int64_t n_runs = static_cast<std::int64_t>(runs->size());
   // Runs of consecutive rows, a block of them at a time with the planes outer: the inner loops over
   // rows vectorize, and each row still takes the same steps in the same order.
-  constexpr std::int64_t kBlock = 64;
+  constexpr std::int64_t kBlock = kCompositeBlock;
 #pragma omp parallel for schedule(dynamic, 16) if (n_runs > 64)
   for (std::int64_t k = 0; k < n_runs; ++k) {
     const RowRun run = (*runs)[static_cast<size_t>(k)];
@@ -285,16 +287,15 @@ void FastTargetRenderer::composite_rows(const std::vector<RowRun>* runs, int cha
   }
 }
 
-// Rows [g0, g0 + n) of composite_rows, n <= 64.
+// Rows [g0, g0 + n) of composite_rows, n <= kCompositeBlock.
 void FastTargetRenderer::composite_block(const std::vector<const PlaneState*>& visible, int channels, std::int64_t rows,
                                          std::int64_t g0, std::int64_t n, float* t) {
-  constexpr std::int64_t kMax = 64;
-  float acc[3][kMax] = {}, transmit[kMax];
+  float acc[3][kCompositeBlock] = {}, transmit[kCompositeBlock];
   std::fill(transmit, transmit + n, 1.f);
   // Eight rows at a time, written out: -O2's cost model leaves these loops scalar (most of a
   // stream's blocks are short runs), and they were a quarter of its incremental targets. The
-  // scalar steps' operations (add_behind's multiply-add is contracted to an fma there too).
-  const std::int64_t n8 = n - n % 8;
+  // scalar steps' operations, lane by lane.
+  [[maybe_unused]] const std::int64_t n8 = n - n % 8;
   for (const PlaneState* pl : visible) {
     for (int c = 0; c < channels; ++c) {
       const float* seen = pl->seen[static_cast<size_t>(1 + c)].data() + g0;

@@ -132,6 +132,7 @@ class FastTargetRenderer {
   };
   // targets_ at the listed runs of rows, or every row when null, from the planes' seen.
   void composite_rows(const std::vector<RowRun>* runs, int channels);
+  static constexpr std::int64_t kCompositeBlock = 64;  // rows composited at a time
   static void composite_block(const std::vector<const PlaneState*>& visible, int channels, std::int64_t rows, std::int64_t g0,
                               std::int64_t n, float* t);
   Result<FastTargetReport> render_full(const Scene& scene, int channels, std::string reason);
