@@ -168,6 +168,7 @@ void FastTargetRenderer::reset() {
   order_.clear();
   channels_ = 0;
   targets_.clear();
+  interleaved_.clear();
 }
 
 Status FastTargetRenderer::prepare_plane(const ScenePlane& p, PlaneState* st) const {
@@ -274,6 +275,7 @@ void FastTargetRenderer::composite_rows(const std::vector<RowRun>* runs, int cha
   for (size_t i : order_)
     if (!planes_[i].empty) visible.push_back(&planes_[i]);
   float* t = targets_.data();
+  float* interleaved = interleaved_.empty() ? nullptr : interleaved_.data();
   const std::int64_t n_runs = static_cast<std::int64_t>(runs->size());
   // Runs of consecutive rows, a block of them at a time with the planes outer: the inner loops over
   // rows vectorize, and each row still takes the same steps in the same order.
@@ -282,14 +284,14 @@ void FastTargetRenderer::composite_rows(const std::vector<RowRun>* runs, int cha
   for (std::int64_t k = 0; k < n_runs; ++k) {
     const RowRun run = (*runs)[static_cast<size_t>(k)];
     for (std::int64_t g0 = run.begin; g0 < run.end; g0 += kBlock) {
-      composite_block(visible, channels, rows, g0, std::min(kBlock, run.end - g0), t);
+      composite_block(visible, channels, rows, g0, std::min(kBlock, run.end - g0), t, interleaved);
     }
   }
 }
 
 // Rows [g0, g0 + n) of composite_rows, n <= kCompositeBlock.
 void FastTargetRenderer::composite_block(const std::vector<const PlaneState*>& visible, int channels, std::int64_t rows,
-                                         std::int64_t g0, std::int64_t n, float* t) {
+                                         std::int64_t g0, std::int64_t n, float* t, float* interleaved) {
   float acc[3][kCompositeBlock] = {}, transmit[kCompositeBlock];
   std::fill(transmit, transmit + n, 1.f);
   // Eight rows at a time, written out: -O2's cost model leaves these loops scalar (most of a
@@ -322,6 +324,9 @@ void FastTargetRenderer::composite_block(const std::vector<const PlaneState*>& v
 #endif
     for (; i < n; ++i) t[c * rows + g0 + i] = std::clamp(acc[c][i], 0.f, 1.f);
   }
+  if (interleaved)
+    for (std::int64_t i = 0; i < n; ++i)
+      for (int c = 0; c < channels; ++c) interleaved[(g0 + i) * channels + c] = t[c * rows + g0 + i];
 }
 
 Result<FastTargetReport> FastTargetRenderer::render_full(const Scene& scene, int channels, std::string reason) {
@@ -343,6 +348,7 @@ Result<FastTargetReport> FastTargetRenderer::render_full(const Scene& scene, int
     planes_ = std::move(planes);
     order_ = std::move(order);
     targets_ = std::move(targets);
+    if (channels == 3) interleaved_.resize(targets_.size());  // written in full by composite_rows
     composite_rows(nullptr, channels);
   } else {
     // One frame: plane by plane, so that only one plane's contribution is held at a time (a
@@ -393,7 +399,6 @@ Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int chan
       return r;
     }
     r->seconds = now_s() - t0;
-    ++frames_rendered_;
     return r;
   };
 

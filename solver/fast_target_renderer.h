@@ -79,6 +79,11 @@ class FastTargetRenderer {
 
   // targets[c * rows() + v * R + r], R = rows_per_view(): as render_scene_targets_fast.
   const std::vector<float>& targets() const { return targets_; }
+  // The same three-channel targets interleaved, [(v * R + r) * 3 + c], as the solver's iterations
+  // read them; null for one channel. Why: compositing writes them while its rows are in cache, where
+  // a transposition of a stream frame's rendered rows afterwards waited on memory (0.85 ms of a
+  // realtime frame, for 13 % of the rows).
+  const float* interleaved_targets() const { return interleaved_.empty() ? nullptr : interleaved_.data(); }
   std::int64_t rows_per_view() const { return static_cast<std::int64_t>(pixels_.size()); }
   std::int64_t rows() const { return rows_per_view() * static_cast<std::int64_t>(geometry_.views.size()); }
   // What keeping `scene` for the next frame takes, with `channels` target channels.
@@ -90,9 +95,6 @@ class FastTargetRenderer {
   // after a full render. Why: a stream's block-coordinate solve updates only what these rows see
   // (SolveOptions::skip_unchanged).
   const std::vector<IndexRange>& rendered_rows() const { return rendered_rows_; }
-  // Renders that succeeded so far (full or incremental; a reset does not restart the count). Why: a
-  // copy of targets() made after render n is brought to render n + 1 by copying rendered_rows() alone.
-  std::uint64_t frames_rendered() const { return frames_rendered_; }
 
   // One frame, no stream: what render_scene_targets_fast runs (no change tracking is built and no
   // frame is kept; the scene is not validated again: its callers have).
@@ -134,7 +136,7 @@ class FastTargetRenderer {
   void composite_rows(const std::vector<RowRun>* runs, int channels);
   static constexpr std::int64_t kCompositeBlock = 64;  // rows composited at a time
   static void composite_block(const std::vector<const PlaneState*>& visible, int channels, std::int64_t rows, std::int64_t g0,
-                              std::int64_t n, float* t);
+                              std::int64_t n, float* t, float* interleaved);
   Result<FastTargetReport> render_full(const Scene& scene, int channels, std::string reason);
 
   FastTargetGeometry geometry_;
@@ -148,8 +150,8 @@ class FastTargetRenderer {
   bool track_changes_ = true;              // false: one frame only (render_once)
   int channels_ = 0;                       // of targets_; 0: no previous frame
   std::vector<float> targets_;
+  std::vector<float> interleaved_;  // three channels, a kept frame: targets_ interleaved; else empty
   std::vector<IndexRange> rendered_rows_;  // of the last incremental render
-  std::uint64_t frames_rendered_ = 0;
 };
 
 }  // namespace fro::solver::detail

@@ -2,6 +2,10 @@
 
 #include <omp.h>
 
+#ifdef __AVX2__
+#include <immintrin.h>
+#endif
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -465,20 +469,18 @@ namespace {
 // same problem, and fresh vectors of rows x channels floats cost their page faults every frame.
 struct IterationBuffers {
   std::vector<float> x, targets, res, grad, x0, prev, extr;
-  // P x of the layers the last solve ended on (x_of_product, product_channels channels): a stream
-  // warm-started from them begins with that product instead of computing it again (one apply of
-  // the six a 5-iteration realtime frame makes). Reused only when the start equals x_of_product
-  // bit for bit, so the result is the same as without it.
-  std::vector<float> product, x_of_product;
+  // P x of the layers the last solve ended on: a stream warm-started from them begins with that
+  // product instead of computing it again (one apply of the six a 5-iteration realtime frame
+  // makes). product_channels is C while `product` is P x for x as it stands (C channels), else 0;
+  // writing a start into x keeps it only when the start equals x value for value (float ==), so
+  // the result is the same as without it. (No copy of x is kept: comparing while copying the
+  // start in costs one pass, where a copy and a comparison took two, 1 ms of a realtime frame.)
+  std::vector<float> product;
   int product_channels = 0;
-  // `targets` (interleaved) is the stream renderer's targets() after its render number
-  // targets_render (0: not the renderer's): the next incremental render's targets are these with
-  // its rendered rows transposed again.
-  std::uint64_t targets_render = 0;
   bool start_product_reused = false;  // by the last solve
-  // Whether `product` is P x for these layers x (C channels, `rows` rows).
-  bool holds_product_of(const std::vector<float>& x, int C, std::int64_t rows) const {
-    return product_channels == C && product.size() == static_cast<size_t>(rows * C) && x_of_product == x;
+  // Whether `product` is P x for x as it stands (C channels, `rows` rows).
+  bool holds_product_of_x(int C, std::int64_t rows) const {
+    return product_channels == C && product.size() == static_cast<size_t>(rows * C);
   }
 };
 }  // namespace
@@ -642,18 +644,42 @@ void copy_layers(std::vector<cv::Mat>& layers, const optics::LayerStack& stack, 
   }
 }
 
-// Copies layer images of C channels (as x holds them) to x, clamped to [0, 1].
-void copy_clamped_layers(const std::vector<cv::Mat>& layers, int C, float* x) {
+// Copies layer images of C channels (as x holds them) to x, clamped to [0, 1]. Returns whether x
+// held exactly these values before (float ==), which says whether a product of x still holds.
+bool copy_clamped_layers(const std::vector<cv::Mat>& layers, int C, float* x) {
   std::int64_t off = 0;
+  bool same = true;
   for (const cv::Mat& m : layers) {
-    for (int r = 0; r < m.rows; ++r) {
+    const int n_rows = m.rows;
+    const std::int64_t n = static_cast<std::int64_t>(m.cols) * C;
+#pragma omp parallel for schedule(static) reduction(&& : same) if (n * n_rows > 65536)
+    for (int r = 0; r < n_rows; ++r) {
       const float* row = m.ptr<float>(r);
       float* xr = x + (off + static_cast<std::int64_t>(r) * m.cols) * C;
-      const std::int64_t n = static_cast<std::int64_t>(m.cols) * C;
-      for (std::int64_t i = 0; i < n; ++i) xr[i] = std::clamp(row[i], 0.f, 1.f);
+      int differs = 0;
+      std::int64_t i = 0;
+#ifdef __AVX2__
+      const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.f);
+      __m256 any = zero;
+      for (; i + 8 <= n; i += 8) {
+        // std::clamp(v, 0, 1) as max then min, NaN kept (the NaN operand second); the comparison
+        // is float == (unordered counts as a difference).
+        const __m256 v = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(row + i), zero), one);
+        any = _mm256_or_ps(any, _mm256_cmp_ps(_mm256_loadu_ps(xr + i), v, _CMP_NEQ_UQ));
+        _mm256_storeu_ps(xr + i, v);
+      }
+      differs = _mm256_movemask_ps(any);
+#endif
+      for (; i < n; ++i) {
+        const float v = std::clamp(row[i], 0.f, 1.f);
+        differs |= !(xr[i] == v);
+        xr[i] = v;
+      }
+      same = same && differs == 0;
     }
     off += static_cast<std::int64_t>(m.rows) * m.cols;
   }
+  return same;
 }
 
 // Ranges cut into pieces of at most `piece` indices, in order: the units of the block's parallel
@@ -793,7 +819,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   // next solve's start (in place every time, the offline case ran 8 % faster than out of place).
   std::vector<float>&res = buf.res, &product = buf.product, &grad = buf.grad, &prev = buf.prev, &extr = buf.extr;
   // The start's product is known when the previous solve ended on these very layers.
-  const bool start_product_known = buf.holds_product_of(x, C, rows);
+  const bool start_product_known = buf.holds_product_of_x(C, rows);
   buf.product_channels = 0;  // invalid until this solve ends
   buf.start_product_reused = start_product_known;
   res.resize(static_cast<size_t>(rows * C));  // overwritten in full by the products
@@ -912,10 +938,7 @@ std::vector<ChannelOutcome> iterate_channels(const IterationProblem& pb, Iterati
   }
   // Kept when the last residual was of the final x with `keep` (not after a tolerance stop or a
   // cancel: the next solve then computes its start's product itself).
-  if (product_is_of_x) {
-    buf.x_of_product = x;
-    buf.product_channels = C;
-  }
+  if (product_is_of_x) buf.product_channels = C;
   return out;
 }
 // skip_empty: a block of lit rows is refused when it holds more than this share of the rows. Why:
@@ -968,7 +991,7 @@ std::vector<ChannelOutcome> iterate_block(const IterationProblem& pb, IterationB
   std::vector<float>& x0 = buf.x0;
   if (mu > 0) x0 = x;
   std::vector<float>&res = buf.res, &product = buf.product, &grad = buf.grad;
-  const bool start_product_known = buf.holds_product_of(x, C, rows);
+  const bool start_product_known = buf.holds_product_of_x(C, rows);
   buf.product_channels = 0;  // invalid until this solve ends
   buf.start_product_reused = start_product_known;
   res.resize(static_cast<size_t>(rows * C));
@@ -1017,8 +1040,7 @@ std::vector<ChannelOutcome> iterate_block(const IterationProblem& pb, IterationB
     courses.record_sart(next, rms, it, o.tolerance);
   }
   courses.reach_limit(it);
-  buf.x_of_product = x;  // product is P x on every row, whatever ended the solve
-  buf.product_channels = C;
+  buf.product_channels = C;  // product is P x on every row, whatever ended the solve
   return out;
 }
 }  // namespace
@@ -1159,27 +1181,27 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   std::vector<float>& x = buf.x;
   x.resize(static_cast<size_t>(cols) * C);  // overwritten in full below
   if (warm_same_channels) {
-    copy_clamped_layers(*warm_same_channels, C, x.data());
+    // The last solve's product stays good when this start is the x it ended on.
+    if (!copy_clamped_layers(*warm_same_channels, C, x.data())) buf.product_channels = 0;
   } else if (C == 1) {
+    buf.product_channels = 0;
     detail::pack_channel(layers, 0, spec.stack, x.data());
   } else {
+    buf.product_channels = 0;
     copy_layers(layers, spec.stack, C, x.data(), /*to_x=*/true);
   }
+  // A stream's renderer keeps its targets interleaved too; other targets are transposed here.
+  const float* interleaved_targets = targets.data();
   if (C > 1) {
-    // A stream's incremental frame changed only its rendered rows: the rest of the last frame's
-    // transposed targets stand (the whole transpose is about 0.9 ms of a realtime frame).
     const detail::FastTargetRenderer* renderer = planar_targets == &own_targets ? nullptr : im.fast_targets.get();
-    const bool patch = renderer && targets_full_reason.empty() && buf.targets.size() == targets.size() &&
-                       buf.targets_render != 0 && buf.targets_render + 1 == renderer->frames_rendered();
-    // In pieces, one parallel loop over them all (the rendered rows are thousands of short runs).
-    const std::vector<IndexRange> pieces = pieces_of(patch ? renderer->rendered_rows() : std::vector<IndexRange>{{0, rows}}, 16384);
-    buf.targets_render = 0;  // until the copy below is whole
-    buf.targets.resize(targets.size());
-#pragma omp parallel for schedule(dynamic, 64) if (range_count(pieces) > 32768)
-    for (std::int64_t k = 0; k < static_cast<std::int64_t>(pieces.size()); ++k)
-      for (std::int64_t r = pieces[static_cast<size_t>(k)].begin; r < pieces[static_cast<size_t>(k)].end; ++r)
+    interleaved_targets = renderer ? renderer->interleaved_targets() : nullptr;
+    if (!interleaved_targets) {
+      buf.targets.resize(targets.size());
+#pragma omp parallel for schedule(static) if (rows > 32768)
+      for (std::int64_t r = 0; r < rows; ++r)
         for (int c = 0; c < C; ++c) buf.targets[static_cast<size_t>(r * C + c)] = targets[static_cast<size_t>(c * rows + r)];
-    if (renderer) buf.targets_render = renderer->frames_rendered();
+      interleaved_targets = buf.targets.data();
+    }
   }
   // skip_unchanged: the block of what the changed target rows see, when this solve can take one.
   std::unique_ptr<ProblemBlock> block;
@@ -1201,11 +1223,10 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     if (o.solver != SolverKind::kSart) {
       refused = "the solver is " + to_string(o.solver) + " (block updates are SART's)";
     } else {
-      if (!buf.holds_product_of(x, C, rows)) {
+      if (!buf.holds_product_of_x(C, rows)) {
         // The start's product: which rows it lights, and the iterations' first product (kept).
         buf.product.resize(static_cast<size_t>(rows * C));
         P.apply_channels(x.data(), buf.product.data(), C);
-        buf.x_of_product = x;
         buf.product_channels = C;
         start_product_made_here = true;
       }
@@ -1237,7 +1258,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
   pb.block = block.get();
   pb.model = &P;
   pb.channels = C;
-  pb.targets = C == 1 ? targets.data() : buf.targets.data();
+  pb.targets = interleaved_targets;
   pb.row_weights = im.row_weights.data();
   pb.row_scales = im.row_scales.data();
   pb.col_steps = im.col_steps.data();

@@ -55,6 +55,22 @@ std::vector<float> full_render(const Scene& s, const FastTargetGeometry& g, int 
   return ::testing::AssertionFailure();
 }
 
+// What FastTargetRenderer::interleaved_targets() must hold: the planar targets, [r * C + c]; or
+// nothing (a null pointer) for one channel.
+::testing::AssertionResult interleaves(const FastTargetRenderer& r, const std::vector<float>& planar, int channels) {
+  const float* got = r.interleaved_targets();
+  if (channels == 1) {
+    if (got) return ::testing::AssertionFailure() << "one channel, but interleaved targets are kept";
+    return ::testing::AssertionSuccess();
+  }
+  if (!got) return ::testing::AssertionFailure() << "no interleaved targets for " << channels << " channels";
+  const size_t rows = planar.size() / static_cast<size_t>(channels);
+  std::vector<float> want(planar.size());
+  for (size_t i = 0; i < rows; ++i)
+    for (int c = 0; c < channels; ++c) want[i * channels + c] = planar[c * rows + i];
+  return same_bits(std::vector<float>(got, got + planar.size()), want);
+}
+
 std::unique_ptr<FastTargetRenderer> make_renderer(const FastTargetGeometry& g) {
   auto r = FastTargetRenderer::create(g);
   EXPECT_TRUE(r.ok()) << r.status().message();
@@ -82,8 +98,9 @@ TEST(FastTargetRenderer, EveryFrameOfAMovingObjectEqualsAFullRender) {
         auto rep = r->render((*frames)[f], channels);
         ASSERT_TRUE(rep.ok()) << rep.status().message();
         EXPECT_EQ(rep->full, f == 0);
-        EXPECT_TRUE(same_bits(r->targets(), full_render((*frames)[f], g, channels)))
-            << "frame " << f << ", fovea_only " << fovea_only << ", grey " << grey;
+        const std::vector<float> full = full_render((*frames)[f], g, channels);
+        EXPECT_TRUE(same_bits(r->targets(), full)) << "frame " << f << ", fovea_only " << fovea_only << ", grey " << grey;
+        EXPECT_TRUE(interleaves(*r, full, channels)) << "frame " << f << ", fovea_only " << fovea_only << ", grey " << grey;
         if (f > 0) {
           // The object moves: some tiles change, but the static background elsewhere is kept.
           EXPECT_GT(rep->tiles_rendered, 0) << f;
@@ -203,6 +220,7 @@ TEST(FastTargetRenderer, AStructureOrChannelChangeRendersEverything) {
   EXPECT_TRUE(rep->full);
   EXPECT_NE(rep->full_reason.find("channel"), std::string::npos) << rep->full_reason;
   EXPECT_TRUE(same_bits(r->targets(), full_render(deeper, g, 1)));
+  EXPECT_TRUE(interleaves(*r, r->targets(), 1));  // the three channels' are gone
   Scene two = deeper;
   two.planes.push_back(deeper.planes[0]);
   two.planes[1].depth_d = 0.2;
@@ -276,6 +294,7 @@ TEST(FastTargetRenderer, AFrameTooLargeToKeepRendersInFullEveryTime) {
     EXPECT_TRUE(rep->full);
     EXPECT_NE(rep->full_reason.find("max_history_bytes"), std::string::npos) << rep->full_reason;
     EXPECT_TRUE(same_bits(r->targets(), full_render(s, g, 3)));
+    EXPECT_EQ(r->interleaved_targets(), nullptr);  // no frame is kept: the solver transposes it
   }
 }
 
