@@ -1368,34 +1368,50 @@ class FastModel final : public ForwardModel {
     const std::int64_t R = rows_per_view();
     touched_.assign(G * L, {});
     for (size_t t = 0; t < G * L; ++t) touched_[t].assign(static_cast<size_t>(layers_[t % L].height), RowSpan{});
-    // Each tap's pixel row and column are computed once for all the family's focus groups (the
-    // stream's fast targets build a model per changed plane and gaze every frame: this loop, a
-    // division and four span updates per tap and group, was 5 % of the realtime case).
-    std::vector<std::vector<RowSpan>*> groups;
+    // A family's taps touch the same spans in each of its focus groups: they are found once per
+    // family, then widen each group's. Within a run of taps on one pixel row the span grows in
+    // registers and is written when the row changes. (The stream's fast targets build a model per
+    // changed plane and gaze every frame; span updates per tap and group, each waiting on the last
+    // one's store, were 5 % of the realtime case.)
+    auto touch = [](RowSpan& s, int lo, int hi) {  // lo <= hi
+      if (s.lo > s.hi) s.lo = lo, s.hi = hi;
+      else s.lo = std::min(s.lo, lo), s.hi = std::max(s.hi, hi);
+    };
+    std::vector<RowSpan> family_spans;
     for (size_t f = 0; f < families_.size(); ++f)
       for (size_t j = 0; j < L; ++j) {
         const LayerGeometry& lg = layers_[j];
         const std::int32_t* idx = tap_index_.data() + (f * L + j) * static_cast<size_t>(R);
-        std::vector<char> seen(G, 0);
-        groups.clear();
-        for (int v : families_[f]) {
-          const size_t g = static_cast<size_t>(view_group_[v]);
-          if (!seen[g]) seen[g] = 1, groups.push_back(&touched_[g * L + j]);
-        }
-        auto touch = [](RowSpan& s, int lo, int hi) {  // lo <= hi
-          if (s.lo > s.hi) s.lo = lo, s.hi = hi;
-          else s.lo = std::min(s.lo, lo), s.hi = std::max(s.hi, hi);
+        family_spans.assign(static_cast<size_t>(lg.height), RowSpan{});
+        const int dx = lg.step_x ? 1 : 0, dy = lg.step_y ? 1 : 0;
+        std::int32_t row = -1, row_begin = 0;  // the pixel row of the run, and its first index
+        int lo = 0, hi = -1;                   // the run's columns
+        auto flush = [&] {
+          if (row < 0) return;
+          touch(family_spans[static_cast<size_t>(row)], lo, hi + dx);
+          touch(family_spans[static_cast<size_t>(row + dy)], lo, hi + dx);
         };
-        std::int32_t row = 0, row_begin = 0;  // the last tap's pixel row, and its first index
         for (std::int64_t r = 0; r < R; ++r) {
           const std::int32_t i = idx[r];
           if (i == lg.zero_index) continue;
-          if (i < row_begin || i >= row_begin + lg.width) row = i / lg.width, row_begin = row * lg.width;
-          const int col = i - row_begin, col2 = col + (lg.step_x ? 1 : 0), row2 = row + (lg.step_y ? 1 : 0);
-          for (std::vector<RowSpan>* sp : groups) {
-            touch((*sp)[static_cast<size_t>(row)], col, col2);
-            touch((*sp)[static_cast<size_t>(row2)], col, col2);
+          if (row < 0 || i < row_begin || i >= row_begin + lg.width) {
+            flush();
+            row = i / lg.width, row_begin = row * lg.width;
+            lo = hi = i - row_begin;
+            continue;
           }
+          const int col = i - row_begin;
+          lo = std::min(lo, col), hi = std::max(hi, col);
+        }
+        flush();
+        std::vector<char> seen(G, 0);
+        for (int v : families_[f]) {
+          const size_t g = static_cast<size_t>(view_group_[v]);
+          if (seen[g]) continue;
+          seen[g] = 1;
+          std::vector<RowSpan>& sp = touched_[g * L + j];
+          for (size_t k = 0; k < family_spans.size(); ++k)
+            if (family_spans[k].lo <= family_spans[k].hi) touch(sp[k], family_spans[k].lo, family_spans[k].hi);
         }
       }
     // Where the adjoint's correlation out(r, c) = sum_k w acc(r + dr', c + dc') (flipped offsets) can
