@@ -517,44 +517,53 @@ struct Solver::Impl {
   }
   MemoryEstimate memory;
   double setup_s = 0;
-  // skip_unchanged: the next share of every view's rows that a block frame refreshes (a cycle over
-  // the rows, so a still region keeps converging), in rows from the start of a view.
-  std::int64_t refresh_cursor = 0;
-  // skip_unchanged: the changed rows of the last settle_frames - 1 frames before this one.
-  std::deque<std::vector<IndexRange>> recently_changed;
-  // The rows a block frame starts from: the rows changed in this frame and the settle_frames - 1
-  // before it, and this frame's share of the refresh cycle, the same rows [a, a + n) of every view,
-  // n = ceil(refresh_share R), a advancing by n each block frame (wrapping at R).
-  std::vector<IndexRange> block_rows(const std::vector<IndexRange>& changed, std::int64_t R, int views, const SolveOptions& o) {
-    std::vector<IndexRange> all(changed);
-    for (const auto& earlier : recently_changed) all.insert(all.end(), earlier.begin(), earlier.end());
-    recently_changed.push_back(changed);
-    while (static_cast<int>(recently_changed.size()) > o.settle_frames - 1) recently_changed.pop_front();
-    const std::int64_t n = std::min<std::int64_t>(R, static_cast<std::int64_t>(std::ceil(o.refresh_share * static_cast<double>(R))));
-    if (n > 0 && R > 0) {
-      const std::int64_t a = refresh_cursor % R;
-      refresh_cursor = (a + n) % R;
-      for (int v = 0; v < views; ++v) {
-        const std::int64_t base = static_cast<std::int64_t>(v) * R;
-        if (a + n <= R) {
-          all.push_back({base + a, base + a + n});
-        } else {  // wraps: the view's start, then its end
-          all.push_back({base, base + a + n - R});
-          all.push_back({base + a, base + R});
-        }
+  // skip_unchanged: the rows each block frame starts from.
+  detail::BlockRowCycle block_rows;
+};
+
+namespace detail {
+std::vector<IndexRange> BlockRowCycle::next(const std::vector<IndexRange>& changed, std::int64_t R, int views, int settle_frames,
+                                            double refresh_share) {
+  // Their union, marked row by row and read back as runs: the frames' changes are tens of
+  // thousands of short runs, and sorting them all took 0.5 ms of a realtime frame.
+  const std::int64_t rows = R * views;
+  marks_.assign(static_cast<size_t>(rows), 0);
+  auto mark = [&](const std::vector<IndexRange>& ranges) {
+    for (const IndexRange& r : ranges) {
+      const std::int64_t b = std::clamp<std::int64_t>(r.begin, 0, rows), e = std::clamp<std::int64_t>(r.end, 0, rows);
+      if (b < e) std::fill(marks_.begin() + b, marks_.begin() + e, std::uint8_t{1});
+    }
+  };
+  mark(changed);
+  for (const auto& earlier : recent_) mark(earlier);
+  recent_.push_back(changed);
+  while (static_cast<int>(recent_.size()) > settle_frames - 1) recent_.pop_front();
+  const std::int64_t n = std::min<std::int64_t>(R, static_cast<std::int64_t>(std::ceil(refresh_share * static_cast<double>(R))));
+  if (n > 0 && R > 0) {
+    const std::int64_t a = cursor_ % R;
+    cursor_ = (a + n) % R;
+    std::vector<IndexRange> refresh;
+    for (int v = 0; v < views; ++v) {
+      const std::int64_t base = static_cast<std::int64_t>(v) * R;
+      if (a + n <= R) {
+        refresh.push_back({base + a, base + a + n});
+      } else {  // wraps: the view's start, then its end
+        refresh.push_back({base, base + a + n - R});
+        refresh.push_back({base + a, base + R});
       }
     }
-    // Their union, ascending and disjoint.
-    std::sort(all.begin(), all.end(), [](const IndexRange& x, const IndexRange& y) { return x.begin < y.begin; });
-    std::vector<IndexRange> out;
-    for (const IndexRange& r : all) {
-      if (r.end <= r.begin) continue;
-      if (!out.empty() && out.back().end >= r.begin) out.back().end = std::max(out.back().end, r.end);
-      else out.push_back(r);
-    }
-    return out;
+    mark(refresh);
   }
-};
+  std::vector<IndexRange> out;
+  const std::uint8_t *first = marks_.data(), *end = first + rows;
+  for (const std::uint8_t* a = std::find(first, end, std::uint8_t{1}); a != end;) {
+    const std::uint8_t* b = std::find(a, end, std::uint8_t{0});
+    out.push_back({a - first, b - first});
+    a = std::find(b, end, std::uint8_t{1});
+  }
+  return out;
+}
+}  // namespace detail
 
 Solver::Solver() : impl_(new Impl) {}
 Solver::~Solver() = default;
@@ -1210,7 +1219,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     else if (!warm_same_channels) sum.block_refused = "no warm start of the scene's channel count (a stream's frame starts from the previous layers)";
     else if (!targets_full_reason.empty()) sum.block_refused = targets_full_reason;
     else {
-      Result<std::unique_ptr<ProblemBlock>> made = P.make_block(im.block_rows(im.fast_targets->rendered_rows(), R, P.num_views(), o));
+      Result<std::unique_ptr<ProblemBlock>> made = P.make_block(im.block_rows.next(im.fast_targets->rendered_rows(), R, P.num_views(), o.settle_frames, o.refresh_share));
       if (made.ok()) block = std::move(*made), sum.block_from = "changed rows";
       else sum.block_refused = made.status().message();
     }

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <memory>
 #include <string>
@@ -157,6 +158,22 @@ Result<SolveResult> solve(const Scene& scene, const ProblemSpec& spec, const Sol
 
 // For repeated solves with one geometry (streaming): the model is built once; each solve renders the
 // scene's targets and runs the iterations, optionally warm-started from the previous layers.
+namespace detail {
+// skip_unchanged's rows of each block frame, from the rows whose targets changed: this frame's and
+// those of the settle_frames - 1 frames before it, and this frame's share of the refresh cycle,
+// rows [a, a + n) of every view, n = ceil(refresh_share R), a advancing by n each frame (wrapping
+// at R). Returns their union as ascending, disjoint runs (rows v * R + r, clipped to the views).
+class BlockRowCycle {
+ public:
+  std::vector<IndexRange> next(const std::vector<IndexRange>& changed, std::int64_t R, int views, int settle_frames, double refresh_share);
+
+ private:
+  std::int64_t cursor_ = 0;                     // where the next refresh share starts, from a view's start
+  std::deque<std::vector<IndexRange>> recent_;  // the changed rows of the last settle_frames - 1 frames
+  std::vector<std::uint8_t> marks_;             // scratch: one byte per row
+};
+}  // namespace detail
+
 class Solver {
  public:
   static Result<std::unique_ptr<Solver>> create(const ProblemSpec& spec, const SolveOptions& options);

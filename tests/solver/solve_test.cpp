@@ -383,6 +383,80 @@ TEST(SolveTest, SkipUnchangedUpdatesOnlyTheBlockAndIsThePlainStreamWhenTheBlockI
   for (size_t j = 0; j < again->layers.size(); ++j) EXPECT_EQ(cv::norm(again->layers[j], warm_blocks[j], cv::NORM_INF), 0.0);
 }
 
+// skip_unchanged's block rows: a changed row stays in the blocks of settle_frames frames, then
+// leaves; with a refresh share, a frame that changes nothing still refreshes that share of the
+// rows, and the share moves on from frame to frame.
+TEST(SolveTest, SkipUnchangedKeepsChangedRowsForSettleFramesAndRefreshesAShare) {
+  auto frames = moving_object_frames();
+  ASSERT_TRUE(frames.ok()) << frames.status().to_string();
+  const ProblemSpec spec = stream_spec();
+  SolveOptions o = stream_options();
+  o.skip_unchanged = true;
+  o.refresh_share = 0;
+  o.settle_frames = 3;
+  auto settling = Solver::create(spec, o);
+  o.settle_frames = 1;
+  o.refresh_share = 0.25;
+  auto refreshing = Solver::create(spec, o);
+  ASSERT_TRUE(settling.ok() && refreshing.ok());
+  std::vector<cv::Mat> warm_s, warm_r;
+  auto step = [&](Solver& solver, const Scene& scene, std::vector<cv::Mat>& warm) -> SolveSummary {
+    auto r = solver.solve(scene, warm.empty() ? nullptr : &warm);
+    EXPECT_TRUE(r.ok()) << r.status().to_string();
+    if (!r.ok()) return {};
+    warm = r->layers;
+    return r->summary;
+  };
+  for (const Scene& scene : *frames) step(**settling, scene, warm_s), step(**refreshing, scene, warm_r);
+  // The last frame again, four times: nothing changes any more.
+  std::vector<std::int64_t> settle_rows, refresh_rows;
+  std::vector<std::vector<cv::Mat>> refreshed_layers{warm_r};
+  for (int k = 0; k < 4; ++k) {
+    settle_rows.push_back(step(**settling, frames->back(), warm_s).block_rows);
+    const SolveSummary r = step(**refreshing, frames->back(), warm_r);
+    EXPECT_TRUE(r.block_update) << r.block_refused;
+    refresh_rows.push_back(r.block_rows);
+    refreshed_layers.push_back(warm_r);
+  }
+  // The last two frames' changes stay for two frames, then the block is empty.
+  EXPECT_GT(settle_rows[0], 0);
+  EXPECT_GT(settle_rows[1], 0);
+  EXPECT_LE(settle_rows[1], settle_rows[0]);  // the frame before the last one's changes left
+  EXPECT_EQ(settle_rows[2], 0);
+  EXPECT_EQ(settle_rows[3], 0);
+  // A quarter of the rows each frame (and what sees their columns); which quarter is
+  // BlockRowCycle's test's.
+  for (int k = 0; k < 4; ++k) {
+    SCOPED_TRACE("still frame " + std::to_string(k));
+    EXPECT_GE(refresh_rows[static_cast<size_t>(k)], (*refreshing)->model()->rows() / 4);
+    EXPECT_LT(refresh_rows[static_cast<size_t>(k)], (*refreshing)->model()->rows());
+    double moved = 0;
+    for (size_t j = 0; j < warm_r.size(); ++j)
+      moved += cv::norm(refreshed_layers[static_cast<size_t>(k + 1)][j], refreshed_layers[static_cast<size_t>(k)][j], cv::NORM_L1);
+    EXPECT_GT(moved, 0.0);  // the refreshed rows keep converging
+  }
+}
+
+std::string runs_of(const std::vector<IndexRange>& runs) {
+  std::string out;
+  for (const IndexRange& r : runs) out += "[" + std::to_string(r.begin) + "," + std::to_string(r.end) + ")";
+  return out;
+}
+
+// The rows of the block frames, frame after frame: 2 views of 10 rows, a refresh share of 3 rows.
+TEST(BlockRowCycleTest, UnitesTheSettlingChangesAndTheNextRefreshShare) {
+  detail::BlockRowCycle cycle;
+  auto next = [&](std::vector<IndexRange> changed) { return runs_of(cycle.next(changed, 10, 2, 2, 0.3)); };
+  EXPECT_EQ(next({{4, 6}}), "[0,3)[4,6)[10,13)");
+  EXPECT_EQ(next({}), "[3,6)[13,16)");               // the last frame's change, the next share
+  EXPECT_EQ(next({{15, 17}}), "[6,9)[15,19)");        // [4, 6) has settled
+  EXPECT_EQ(next({}), "[0,2)[9,12)[15,17)[19,20)");  // the share wraps at the view's end
+  EXPECT_EQ(next({{0, 20}}), "[0,20)");
+  detail::BlockRowCycle only_changes;
+  EXPECT_EQ(runs_of(only_changes.next({{2, 3}, {3, 5}, {8, 9}}, 10, 2, 1, 0.0)), "[2,5)[8,9)");  // adjacent runs join
+  EXPECT_EQ(runs_of(only_changes.next({}, 10, 2, 1, 0.0)), "");
+}
+
 TEST(SolveTest, SkipUnchangedSaysWhyASolveUpdatedEverything) {
   ProblemSpec spec = small_spec();
   const Scene scene = plane_scene(0.7);
