@@ -18,7 +18,7 @@ void scaled_residual_scalar(int C, std::int64_t r0, std::int64_t r1, const float
     for (int c = 0; c < C; ++c) {
       const std::int64_t e = r * C + c;
       const float d = b[e] - product[e];
-      res[e] = d * s;
+      if (res) res[e] = d * s;
       sq[c] += w * d * d;
     }
   }
@@ -101,7 +101,7 @@ void scaled_residual(int C, std::int64_t r0, std::int64_t r1, const float* b, co
         const __m256 w = C == 1 ? w8 : _mm256_permutevar8x32_ps(w8, row_lanes3(k));
         const __m256 s = C == 1 ? s8 : _mm256_permutevar8x32_ps(s8, row_lanes3(k));
         const __m256 d = _mm256_sub_ps(_mm256_loadu_ps(b + e), _mm256_loadu_ps(product + e));
-        _mm256_storeu_ps(res + e, _mm256_mul_ps(d, s));
+        if (res) _mm256_storeu_ps(res + e, _mm256_mul_ps(d, s));
         add_weighted_squares(w, d, acc[2 * k], acc[2 * k + 1]);
       }
     }

@@ -13,8 +13,8 @@ namespace fro::solver::detail {
 // Rows [r0, r1) of C interleaved channels, value e = r * C + c, with product = P z:
 //   res[e] = (b[e] - product[e]) * row_scale[r]             (SART's scaled residual)
 //   sq[c] += row_weight[r] * (b[e] - product[e])^2, in double (the weighted squared residual)
-// res may be product (in place). The order of the additions depends on (r0, r1) and C only, never
-// on threads.
+// res may be product (in place), or null: the sums alone (rows whose residual no adjoint reads),
+// with the same bits. The order of the additions depends on (r0, r1) and C only, never on threads.
 void scaled_residual(int C, std::int64_t r0, std::int64_t r1, const float* b, const float* row_weight, const float* row_scale,
                      const float* product, float* res, double* sq);
 

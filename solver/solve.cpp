@@ -633,6 +633,8 @@ void copy_layers(std::vector<cv::Mat>& layers, const optics::LayerStack& stack, 
   for (size_t j = 0; j < layers.size(); ++j) {
     cv::Mat& m = layers[j];
     const int nc = m.channels();
+    // Both threads: a realtime frame's layers are 5.9 MB, new pages each frame (0.6 ms on one).
+#pragma omp parallel for schedule(static) if (m.total() * C > 65536)
     for (int r = 0; r < m.rows; ++r) {
       float* xr = x + (off + static_cast<std::int64_t>(r) * m.cols) * C;
       float* row = m.ptr<float>(r);
@@ -1010,12 +1012,14 @@ std::vector<ChannelOutcome> iterate_block(const IterationProblem& pb, IterationB
   const std::vector<IndexRange> row_pieces = pieces_of(blk.rows, 16384), col_pieces = pieces_of(blk.columns, 8192),
                                 rest_pieces = pieces_of(complement_of(blk.rows, rows), 16384);
   const std::int64_t block_cols = range_count(blk.columns);
-  auto residual_sums = [&](const std::vector<IndexRange>& pieces) {
+  // The residual's sums over `pieces`, and the residual itself where `keep` (the adjoint reads the
+  // block's rows only).
+  auto residual_sums = [&](const std::vector<IndexRange>& pieces, bool keep) {
     return ordered_piece_sums<kC>(pieces, C, [&](std::int64_t i0, std::int64_t i1, double* a) {
-      detail::scaled_residual(C, i0, i1, pb.targets, pb.row_weights, pb.row_scales, product.data(), res.data(), a);
+      detail::scaled_residual(C, i0, i1, pb.targets, pb.row_weights, pb.row_scales, product.data(), keep ? res.data() : nullptr, a);
     });
   };
-  const std::vector<double> rest = residual_sums(rest_pieces);  // the same after every iteration
+  const std::vector<double> rest = residual_sums(rest_pieces, false);  // the same after every iteration
   auto rms_with = [&](const std::vector<double>& inside) {
     std::vector<double> out(static_cast<size_t>(C));
     for (int c = 0; c < C; ++c) out[c] = std::sqrt((rest[c] + inside[c]) / pb.weight_total);
@@ -1025,7 +1029,7 @@ std::vector<ChannelOutcome> iterate_block(const IterationProblem& pb, IterationB
   std::vector<ChannelOutcome>& out = courses.out;
   const std::vector<char>& active = courses.active;
   const int& n_active = courses.n_active;
-  std::vector<double> rms = rms_with(residual_sums(row_pieces));
+  std::vector<double> rms = rms_with(residual_sums(row_pieces, true));
   for (int c = 0; c < C; ++c) out[c].history.push_back(rms[c]);
   const std::int64_t n_col_pieces = static_cast<std::int64_t>(col_pieces.size());
   int it = 0;
@@ -1045,7 +1049,7 @@ std::vector<ChannelOutcome> iterate_block(const IterationProblem& pb, IterationB
       sart_step_active(C, p.begin, p.end, active, grad.data(), ics, lambda, mu, mu > 0 ? x0.data() : nullptr, x.data());
     }
     P.apply_block(blk, x.data(), product.data(), C);
-    const std::vector<double> next = rms_with(residual_sums(row_pieces));
+    const std::vector<double> next = rms_with(residual_sums(row_pieces, true));
     courses.record_sart(next, rms, it, o.tolerance);
   }
   courses.reach_limit(it);

@@ -40,6 +40,10 @@ TEST(SartKernelsTest, ScaledResidualMatchesTheFormula) {
       scaled_residual(C, rg.from, rg.to, b.data(), w.data(), s.data(), in_place ? res.data() : product.data(), res.data(), sq.data());
       for (std::int64_t e = 0; e < n * C; ++e) ASSERT_EQ(res[e], want[e]) << "C " << C << " value " << e;
       for (int c = 0; c < C; ++c) EXPECT_NEAR(sq[c], want_sq[c], 1e-12 * std::max(1.0, want_sq[c])) << "C " << C << " channel " << c;
+      // The sums alone (no residual written): the same bits.
+      std::vector<double> sums_only(C, 0.5);
+      scaled_residual(C, rg.from, rg.to, b.data(), w.data(), s.data(), product.data(), nullptr, sums_only.data());
+      EXPECT_EQ(sums_only, sq) << "C " << C;
       }
     }
   }
