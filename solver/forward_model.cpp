@@ -758,10 +758,13 @@ class FastModel final : public ForwardModel {
       for (const KernelTap& kt : kernels_[t].taps)
         reach[t % L] = std::max({reach[t % L], std::abs(kt.dr), std::abs(kt.dc)});
     // 1. The columns: every layer pixel a changed row sees (its bilinear pixels, grown by the reach).
+    // A tap's bilinear pixels are index, + step_x, + step_y and + both in the layer's row-major
+    // image (a continuous W x H mask), and bilinear_tap keeps them inside it: the tap marks its
+    // first pixel, and a dilation grows the mark by the other three and the reach at once
+    // (offsets -reach - 1 .. reach in each direction; on a one-pixel-wide or -high layer the
+    // extra offset falls outside the image).
     std::vector<cv::Mat> columns(static_cast<size_t>(L)), seers(static_cast<size_t>(L));
     for (std::int64_t j = 0; j < L; ++j) columns[j] = cv::Mat::zeros(layers_[j].height, layers_[j].width, CV_8UC1);
-    // A tap's bilinear pixels are index, + step_x, + step_y, + both in the layer's row-major image
-    // (a continuous W x H mask): marked and tested by index.
 #pragma omp parallel for schedule(static) if (L > 1)
     for (std::int64_t j = 0; j < L; ++j) {
       const LayerGeometry& lg = layers_[j];
@@ -770,39 +773,47 @@ class FastModel final : public ForwardModel {
         for (std::int64_t g = c.begin; g < c.end;) {  // view by view: rows g0..g1 of view v
           const std::int64_t v = g / R, g1 = std::min(c.end, (v + 1) * R);
           // Row g of the problem is row g - v R of the view, whose taps are its family's.
-          const std::int64_t tap_of_g = (static_cast<std::int64_t>(family_of[static_cast<size_t>(v)]) * L + j) * R - v * R;
+          const std::int32_t* taps = tap_index_.data() + (static_cast<std::int64_t>(family_of[static_cast<size_t>(v)]) * L + j) * R - v * R;
           for (; g < g1; ++g) {
-            const std::int32_t i = tap_index_[static_cast<size_t>(tap_of_g + g)];
-            if (i == lg.zero_index) continue;
-            m[i] = m[i + lg.step_x] = m[i + lg.step_y] = m[i + lg.step_y + lg.step_x] = 1;
+            const std::int32_t i = taps[g];
+            if (i != lg.zero_index) m[i] = 1;
           }
         }
-    }
-    for (std::int64_t j = 0; j < L; ++j) {
-      const int k = 2 * reach[j] + 1;
-      const cv::Mat box = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k));
-      cv::dilate(columns[j], columns[j], box);
-      // A row sees a column when one of its bilinear pixels lies within the reach of it.
-      cv::dilate(columns[j], seers[j], box);
+      const int k = 2 * reach[j] + 2;
+      const cv::Mat box = cv::Mat::ones(k, k, CV_8UC1);
+      cv::dilate(columns[j], columns[j], box, cv::Point(reach[j] + 1, reach[j] + 1));
+      // A row sees a column when one of its bilinear pixels lies within the reach of it: seers marks
+      // the first pixels of such taps (offsets -reach .. reach + 1).
+      cv::dilate(columns[j], seers[j], box, cv::Point(reach[j], reach[j]));
     }
     // 2. The rows: per family, every row one of whose bilinear pixels is a seer on some layer.
     auto blk = std::make_unique<FastBlock>();
     blk->owner = this;
     blk->family_rows.resize(F);
+    // In pieces of rows, so that the threads share the families evenly; a family's runs are its
+    // pieces' runs in order, joined where they meet.
+    const std::int64_t pieces_per_family = (R + kRowPiece - 1) / kRowPiece;
+    std::vector<std::vector<IndexRange>> piece_runs(F * static_cast<size_t>(pieces_per_family));
 #pragma omp parallel for schedule(dynamic) if (R * static_cast<std::int64_t>(F) > 32768)
-    for (std::int64_t f = 0; f < static_cast<std::int64_t>(F); ++f) {
-      std::vector<IndexRange>& runs = blk->family_rows[static_cast<size_t>(f)];
-      for (std::int64_t r = 0; r < R; ++r) {
+    for (std::int64_t p = 0; p < static_cast<std::int64_t>(piece_runs.size()); ++p) {
+      const std::int64_t f = p / pieces_per_family, r0 = (p % pieces_per_family) * kRowPiece, r1 = std::min(R, r0 + kRowPiece);
+      std::vector<IndexRange>& runs = piece_runs[static_cast<size_t>(p)];
+      for (std::int64_t r = r0; r < r1; ++r) {
         bool sees = false;
         for (std::int64_t j = 0; j < L && !sees; ++j) {
-          const LayerGeometry& lg = layers_[j];
           const std::int32_t i = tap_index_[(f * L + j) * R + r];
-          const std::uint8_t* m = seers[j].ptr<std::uint8_t>();
-          sees = i != lg.zero_index && (m[i] | m[i + lg.step_x] | m[i + lg.step_y] | m[i + lg.step_y + lg.step_x]);
+          sees = i != layers_[j].zero_index && seers[j].data[i];
         }
         if (!sees) continue;
         if (!runs.empty() && runs.back().end == r) ++runs.back().end;
         else runs.push_back({r, r + 1});
+      }
+    }
+    for (size_t p = 0; p < piece_runs.size(); ++p) {
+      std::vector<IndexRange>& runs = blk->family_rows[p / static_cast<size_t>(pieces_per_family)];
+      for (const IndexRange& run : piece_runs[p]) {
+        if (!runs.empty() && runs.back().end == run.begin) runs.back().end = run.end;
+        else runs.push_back(run);
       }
     }
     // 3. What the rows' warps read, per (group, layer): the families' taps, into the groups of their views.
@@ -1179,6 +1190,7 @@ class FastModel final : public ForwardModel {
     }
   }
   static constexpr std::int64_t kWarpBlock = 1024;
+  static constexpr std::int64_t kRowPiece = 8192;  // make_block's rows per unit of parallel work
   // Batched products take up to this many channels (cv::filter2D's interleaved images); more go
   // through the per-channel default.
   static constexpr int kMaxBatchChannels = 4;  // rows per unit of warp work (their taps fit in L1)
