@@ -324,9 +324,28 @@ void FastTargetRenderer::composite_block(const std::vector<const PlaneState*>& v
 #endif
     for (; i < n; ++i) t[c * rows + g0 + i] = std::clamp(acc[c][i], 0.f, 1.f);
   }
-  if (interleaved)
-    for (std::int64_t i = 0; i < n; ++i)
-      for (int c = 0; c < channels; ++c) interleaved[(g0 + i) * channels + c] = t[c * rows + g0 + i];
+  if (!interleaved) return;
+  std::int64_t i = 0;
+#ifdef __AVX2__
+  // Eight rows of three channels a, b, c to a0 b0 c0 a1 ... c7, three vectors of eight: each
+  // vector's lanes from one permutation per channel, blended.
+  if (channels == 3)
+    for (; i < n8; i += 8) {
+      const __m256 a = _mm256_loadu_ps(t + g0 + i), b = _mm256_loadu_ps(t + rows + g0 + i), c = _mm256_loadu_ps(t + 2 * rows + g0 + i);
+      auto lanes = [](__m256 v, int l0, int l1, int l2, int l3, int l4, int l5, int l6, int l7) {
+        return _mm256_permutevar8x32_ps(v, _mm256_setr_epi32(l0, l1, l2, l3, l4, l5, l6, l7));
+      };
+      float* out = interleaved + (g0 + i) * 3;
+      _mm256_storeu_ps(out, _mm256_blend_ps(_mm256_blend_ps(lanes(a, 0, 0, 0, 1, 1, 1, 2, 2), lanes(b, 0, 0, 0, 0, 1, 1, 1, 2), 0x92),
+                                            lanes(c, 0, 0, 0, 0, 0, 1, 1, 1), 0x24));
+      _mm256_storeu_ps(out + 8, _mm256_blend_ps(_mm256_blend_ps(lanes(a, 3, 3, 3, 3, 4, 4, 4, 5), lanes(b, 3, 3, 3, 3, 3, 4, 4, 4), 0x24),
+                                                lanes(c, 2, 2, 2, 3, 3, 3, 4, 4), 0x49));
+      _mm256_storeu_ps(out + 16, _mm256_blend_ps(_mm256_blend_ps(lanes(a, 5, 5, 6, 6, 6, 7, 7, 7), lanes(b, 5, 5, 5, 6, 6, 6, 7, 7), 0x49),
+                                                 lanes(c, 5, 5, 5, 5, 6, 6, 6, 7), 0x92));
+    }
+#endif
+  for (; i < n; ++i)
+    for (int c = 0; c < channels; ++c) interleaved[(g0 + i) * channels + c] = t[c * rows + g0 + i];
 }
 
 Result<FastTargetReport> FastTargetRenderer::render_full(const Scene& scene, int channels, std::string reason) {
