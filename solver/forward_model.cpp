@@ -760,9 +760,9 @@ class FastModel final : public ForwardModel {
     // 1. The columns: every layer pixel a changed row sees (its bilinear pixels, grown by the reach).
     // A tap's bilinear pixels are index, + step_x, + step_y and + both in the layer's row-major
     // image (a continuous W x H mask), and bilinear_tap keeps them inside it: the tap marks its
-    // first pixel, and a dilation grows the mark by the other three and the reach at once
-    // (offsets -reach - 1 .. reach in each direction; on a one-pixel-wide or -high layer the
-    // extra offset falls outside the image).
+    // first pixel, and one dilation grows the mark by the other three and the reach at once (a mark
+    // at t makes columns t - reach .. t + reach + 1 in each direction; on a one-pixel-wide or -high
+    // layer the extra one falls outside the image).
     std::vector<cv::Mat> columns(static_cast<size_t>(L)), seers(static_cast<size_t>(L));
     for (std::int64_t j = 0; j < L; ++j) columns[j] = cv::Mat::zeros(layers_[j].height, layers_[j].width, CV_8UC1);
 #pragma omp parallel for schedule(static) if (L > 1)
@@ -783,7 +783,7 @@ class FastModel final : public ForwardModel {
       const cv::Mat box = cv::Mat::ones(k, k, CV_8UC1);
       cv::dilate(columns[j], columns[j], box, cv::Point(reach[j] + 1, reach[j] + 1));
       // A row sees a column when one of its bilinear pixels lies within the reach of it: seers marks
-      // the first pixels of such taps (offsets -reach .. reach + 1).
+      // the first pixels of such taps (a column at c makes seers c - reach - 1 .. c + reach).
       cv::dilate(columns[j], seers[j], box, cv::Point(reach[j], reach[j]));
     }
     // 2. The rows: per family, every row one of whose bilinear pixels is a seer on some layer.
@@ -1189,11 +1189,11 @@ class FastModel final : public ForwardModel {
       }
     }
   }
-  static constexpr std::int64_t kWarpBlock = 1024;
-  static constexpr std::int64_t kRowPiece = 8192;  // make_block's rows per unit of parallel work
+  static constexpr std::int64_t kWarpBlock = 1024;  // rows per unit of warp work (their taps fit in L1)
+  static constexpr std::int64_t kRowPiece = 8192;   // make_block's rows per unit of parallel work
   // Batched products take up to this many channels (cv::filter2D's interleaved images); more go
   // through the per-channel default.
-  static constexpr int kMaxBatchChannels = 4;  // rows per unit of warp work (their taps fit in L1)
+  static constexpr int kMaxBatchChannels = 4;
   // The fused warp loops hold a family's views and a view's layers in small arrays.
   static constexpr size_t kMaxFusedViews = 16;
   static constexpr std::int64_t kMaxFusedLayers = 4;

@@ -673,9 +673,10 @@ bool copy_clamped_layers(const std::vector<cv::Mat>& layers, int C, float* x) {
       const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.f);
       __m256 any = zero;
       for (; i + 8 <= n; i += 8) {
-        // std::clamp(v, 0, 1) as max then min, NaN kept (the NaN operand second); the comparison
-        // is float == (unordered counts as a difference).
-        const __m256 v = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(row + i), zero), one);
+        // std::clamp(v, 0, 1) lane by lane: max(0, v) is 0 > v ? 0 : v and min(1, w) is 1 < w ? 1 : w,
+        // so -0 and NaN pass as std::clamp passes them. The comparison is float == (unordered
+        // counts as a difference).
+        const __m256 v = _mm256_min_ps(one, _mm256_max_ps(zero, _mm256_loadu_ps(row + i)));
         any = _mm256_or_ps(any, _mm256_cmp_ps(_mm256_loadu_ps(xr + i), v, _CMP_NEQ_UQ));
         _mm256_storeu_ps(xr + i, v);
       }
