@@ -528,31 +528,28 @@ std::vector<IndexRange> BlockRowCycle::next(const std::vector<IndexRange>& chang
   // thousands of short runs, and sorting them all took 0.5 ms of a realtime frame.
   const std::int64_t rows = R * views;
   marks_.assign(static_cast<size_t>(rows), 0);
-  auto mark = [&](const std::vector<IndexRange>& ranges) {
-    for (const IndexRange& r : ranges) {
-      const std::int64_t b = std::clamp<std::int64_t>(r.begin, 0, rows), e = std::clamp<std::int64_t>(r.end, 0, rows);
-      if (b < e) std::fill(marks_.begin() + b, marks_.begin() + e, std::uint8_t{1});
-    }
+  auto mark = [&](IndexRange r) {
+    const std::int64_t b = std::clamp<std::int64_t>(r.begin, 0, rows), e = std::clamp<std::int64_t>(r.end, 0, rows);
+    if (b < e) std::fill(marks_.begin() + b, marks_.begin() + e, std::uint8_t{1});
   };
-  mark(changed);
-  for (const auto& earlier : recent_) mark(earlier);
+  for (const IndexRange& r : changed) mark(r);
+  for (const auto& earlier : recent_)
+    for (const IndexRange& r : earlier) mark(r);
   recent_.push_back(changed);
   while (static_cast<int>(recent_.size()) > settle_frames - 1) recent_.pop_front();
   const std::int64_t n = std::min<std::int64_t>(R, static_cast<std::int64_t>(std::ceil(refresh_share * static_cast<double>(R))));
   if (n > 0 && R > 0) {
     const std::int64_t a = cursor_ % R;
     cursor_ = (a + n) % R;
-    std::vector<IndexRange> refresh;
     for (int v = 0; v < views; ++v) {
       const std::int64_t base = static_cast<std::int64_t>(v) * R;
       if (a + n <= R) {
-        refresh.push_back({base + a, base + a + n});
+        mark({base + a, base + a + n});
       } else {  // wraps: the view's start, then its end
-        refresh.push_back({base, base + a + n - R});
-        refresh.push_back({base + a, base + R});
+        mark({base, base + a + n - R});
+        mark({base + a, base + R});
       }
     }
-    mark(refresh);
   }
   std::vector<IndexRange> out;
   const std::uint8_t *first = marks_.data(), *end = first + rows;
