@@ -120,6 +120,8 @@ std::uint64_t FastTargetRenderer::history_bytes(const Scene& scene, int channels
   for (const ScenePlane& p : scene.planes)
     bytes += static_cast<std::uint64_t>(rows()) * static_cast<std::uint64_t>(channels + 1) * sizeof(float) + p.color.total() * p.color.elemSize() +
              p.alpha.total() * p.alpha.elemSize();
+  // A kept three-channel frame also holds its targets interleaved (interleaved_targets()).
+  if (channels == 3) bytes += static_cast<std::uint64_t>(rows()) * 3 * sizeof(float);
   return bytes;
 }
 

@@ -281,6 +281,19 @@ TEST(FastTargetRenderer, RefusesBadInputAndKeepsItsFrame) {
   EXPECT_EQ(rep->tiles_rendered, 0);
 }
 
+TEST(FastTargetRenderer, HistoryBytesCountTheInterleavedCopyOfAThreeChannelFrame) {
+  FastTargetGeometry g = geometry(false);
+  auto frames = baseline::moving_object_sequence(small_scene_geometry(false), 1.0, 0.4, 0.10, 1.0, 2);
+  ASSERT_TRUE(frames.ok());
+  auto r = make_renderer(g);
+  ASSERT_TRUE(r);
+  const Scene& s = frames->front();
+  const std::uint64_t rows = static_cast<std::uint64_t>(r->rows()), planes = s.planes.size();
+  ASSERT_GT(rows, 0u);
+  // Per plane, two more seen channels (4 bytes a row each); once, the interleaved copy (12 bytes a row).
+  EXPECT_EQ(r->history_bytes(s, 3) - r->history_bytes(s, 1), planes * rows * 8 + rows * 12);
+}
+
 TEST(FastTargetRenderer, AFrameTooLargeToKeepRendersInFullEveryTime) {
   FastTargetGeometry g = geometry(false);
   g.max_history_bytes = 1024;
