@@ -77,9 +77,9 @@ struct UmockdevUsbDevice::Impl {
   Counters counters;
 
   ~Impl() {
-    if (testbed && present) {
-      umockdev_testbed_detach_ioctl(testbed, devnode.c_str(), nullptr);
+    if (testbed && present) {  // in remove()'s order
       umockdev_testbed_remove_device(testbed, syspath.c_str());
+      umockdev_testbed_detach_ioctl(testbed, devnode.c_str(), nullptr);
     }
     std::lock_guard lock(mutex);
     for (auto* q : {&completed, &pending_in, &discarded, &orphaned})
@@ -334,8 +334,10 @@ UmockdevUsbDevice::~UmockdevUsbDevice() = default;
 
 Status UmockdevUsbDevice::remove() {
   if (!impl_->present) return Status::Ok();
-  umockdev_testbed_detach_ioctl(impl_->testbed, impl_->devnode.c_str(), nullptr);
+  // The node goes before its ioctl listener: while a node exists its listener answers, so a host
+  // that opens it in the meantime never finds a socket that refuses (libumockdev-preload exits).
   umockdev_testbed_remove_device(impl_->testbed, impl_->syspath.c_str());
+  umockdev_testbed_detach_ioctl(impl_->testbed, impl_->devnode.c_str(), nullptr);
   impl_->present = false;
   std::lock_guard lock(impl_->mutex);
   // The fds open now belong to the removed device; their URBs stay theirs, to be reaped.

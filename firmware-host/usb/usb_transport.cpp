@@ -2,6 +2,8 @@
 
 #include <libusb.h>
 
+#include <unistd.h>
+
 #include <cstdio>
 #include <cstring>
 
@@ -42,6 +44,19 @@ Result<uint16_t> parse_hex16(const std::string& text, const char* what) {
     v = v * 16 + static_cast<uint32_t>(d);
   }
   return static_cast<uint16_t>(v);
+}
+
+// Whether the device's usbfs node (/dev/bus/usb/BBB/DDD) is known to be gone: /dev/bus/usb exists
+// and the node does not. Why: libusb's device list lags an unplug's hotplug event by some
+// milliseconds, and a reconnect loop that opens the vanished node there gets only ENOENT; under
+// umockdev each such failed open also leaks a socket and a slot of libumockdev-preload's fd map
+// (it aborts after about 50), and can hit a listener being torn down (it exits).
+bool usbfs_node_gone(libusb_device* dev) {
+  if (access("/dev/bus/usb", F_OK) != 0) return false;  // no usbfs tree here: let libusb decide
+  char path[64];
+  std::snprintf(path, sizeof path, "/dev/bus/usb/%03u/%03u", static_cast<unsigned>(libusb_get_bus_number(dev)),
+                static_cast<unsigned>(libusb_get_device_address(dev)));
+  return access(path, F_OK) != 0;
 }
 
 }  // namespace
@@ -93,6 +108,10 @@ Status UsbTransport::connect() {
     libusb_device_descriptor desc{};
     if (libusb_get_device_descriptor(list[i], &desc) != 0) continue;
     if (desc.idVendor != address_.vendor_id || desc.idProduct != address_.product_id) continue;
+    if (usbfs_node_gone(list[i])) {
+      result = Disconnected("open " + vid_pid_text(desc.idVendor, desc.idProduct) + ": its device node is gone (unplugged)");
+      continue;
+    }
     libusb_device_handle* h = nullptr;
     int rc = libusb_open(list[i], &h);
     if (rc != 0) {

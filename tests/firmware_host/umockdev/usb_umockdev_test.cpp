@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <filesystem>
 #include <thread>
 
 #include "firmware-host/rig_device.h"
@@ -151,6 +152,46 @@ INSTANTIATE_TEST_SUITE_P(CableOrder, UsbUmockdevUnplug, ::testing::Bool(),
                          [](const ::testing::TestParamInfo<bool>& info) {
                            return info.param ? std::string("BusRemovedFirst") : std::string("FirmwareUnpluggedFirst");
                          });
+
+size_t open_descriptors() {
+  size_t n = 0;
+  for ([[maybe_unused]] const auto& entry : std::filesystem::directory_iterator("/proc/self/fd")) ++n;
+  return n;
+}
+
+// Unplugged and replugged again and again, the host ends each cycle holding what it held before.
+// Why: its reconnect loop used to open the vanished node while libusb's device list still showed
+// it; each failed open left a socket (and a slot of libumockdev-preload's fd map, which aborts
+// when full: 24 cycles under --gtest_repeat).
+TEST_F(UsbUmockdev, RepeatedUnplugsLeaveNoDescriptorOpen) {
+  firmware::RigDeviceOptions o;
+  o.reconnect_timeout = std::chrono::milliseconds(3000);
+  o.reconnect_interval = std::chrono::milliseconds(20);
+  Result<std::unique_ptr<RigDevice>> dev = open(o);
+  ASSERT_TRUE(dev.ok()) << dev.status().to_string();
+  ASSERT_TRUE((*dev)->home().ok());
+  size_t after_first = 0;
+  for (int cycle = 0; cycle < 6; ++cycle) {
+    Result<RigDevice::StartedMove> m = (*dev)->start_move_to(cycle % 2 ? 2.0 : 50.0);
+    ASSERT_TRUE(m.ok()) << m.status().to_string();
+    std::thread cable([this] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(40));
+      ASSERT_TRUE(usb_->remove().ok());
+      fw_->unplug();
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      ASSERT_TRUE(usb_->add().ok());
+      fw_->replug();
+    });
+    Result<firmware::MoveReport> r = (*dev)->wait_for_move(*m);
+    cable.join();
+    ASSERT_FALSE(r.ok()) << "cycle " << cycle;
+    ASSERT_EQ(r.status().code(), ErrorCode::kDisconnected) << r.status().to_string();
+    ASSERT_TRUE((*dev)->status().ok()) << "cycle " << cycle;
+    if (cycle == 0) after_first = open_descriptors();
+  }
+  EXPECT_GE((*dev)->stats().reconnects, 6u);
+  EXPECT_EQ(open_descriptors(), after_first);
+}
 
 TEST_F(UsbUmockdev, TheTrueAngleCanBeReadFromAnotherThreadDuringAMove) {
   // What the sim camera does: it samples the stage's true angle on its own thread while the
