@@ -41,6 +41,13 @@ class UsbUmockdev : public ::testing::Test {
   }
 
   Result<std::unique_ptr<RigDevice>> open(firmware::RigDeviceOptions o = {}) { return registry_.open("usb:1209:0001", o); }
+  // A host that retries every 20 ms for 3 s after the cable is pulled.
+  static firmware::RigDeviceOptions reconnecting() {
+    firmware::RigDeviceOptions o;
+    o.reconnect_timeout = std::chrono::milliseconds(3000);
+    o.reconnect_interval = std::chrono::milliseconds(20);
+    return o;
+  }
 
   std::shared_ptr<sim::SimFirmware> fw_;
   std::unique_ptr<UmockdevUsbDevice> usb_;
@@ -113,10 +120,7 @@ class UsbUmockdevUnplug : public UsbUmockdev, public ::testing::WithParamInterfa
 
 TEST_P(UsbUmockdevUnplug, MidMoveReconnectsAfterReplugAndReReadsState) {
   const bool bus_first = GetParam();
-  firmware::RigDeviceOptions o;
-  o.reconnect_timeout = std::chrono::milliseconds(3000);
-  o.reconnect_interval = std::chrono::milliseconds(20);
-  Result<std::unique_ptr<RigDevice>> dev = open(o);
+  Result<std::unique_ptr<RigDevice>> dev = open(reconnecting());
   ASSERT_TRUE(dev.ok()) << dev.status().to_string();
   ASSERT_TRUE((*dev)->home().ok());
   Result<RigDevice::StartedMove> m = (*dev)->start_move_to(50.0);  // 2.75 s simulated, ~140 ms real
@@ -164,10 +168,7 @@ size_t open_descriptors() {
 // it; each failed open left a socket (and a slot of libumockdev-preload's fd map, which aborts
 // when full: 24 cycles under --gtest_repeat).
 TEST_F(UsbUmockdev, RepeatedUnplugsLeaveNoDescriptorOpen) {
-  firmware::RigDeviceOptions o;
-  o.reconnect_timeout = std::chrono::milliseconds(3000);
-  o.reconnect_interval = std::chrono::milliseconds(20);
-  Result<std::unique_ptr<RigDevice>> dev = open(o);
+  Result<std::unique_ptr<RigDevice>> dev = open(reconnecting());
   ASSERT_TRUE(dev.ok()) << dev.status().to_string();
   ASSERT_TRUE((*dev)->home().ok());
   size_t after_first = 0;
