@@ -64,6 +64,11 @@ struct UmockdevUsbDevice::Impl {
   UMockdevIoctlBase* handler = nullptr;
   std::string syspath, devnode, description;
   bool present = false;
+  // The ioctl handler is attached once and stays until the end, through every remove() and add():
+  // libumockdev-preload connects to a node's ioctl socket on every open of the path, even one that
+  // fails because the node is gone, and exits when that socket exists but refuses. A listener
+  // torn down on remove() (and made again on add()) gave it that moment.
+  bool attached = false;
 
   mutable std::mutex mutex;  // the queues: umockdev's thread and the owner's
   std::deque<QueuedUrb> completed;  // OUT transfers done, waiting to be reaped
@@ -77,10 +82,8 @@ struct UmockdevUsbDevice::Impl {
   Counters counters;
 
   ~Impl() {
-    if (testbed && present) {  // in remove()'s order
-      umockdev_testbed_remove_device(testbed, syspath.c_str());
-      umockdev_testbed_detach_ioctl(testbed, devnode.c_str(), nullptr);
-    }
+    if (testbed && present) umockdev_testbed_remove_device(testbed, syspath.c_str());
+    if (testbed && attached) umockdev_testbed_detach_ioctl(testbed, devnode.c_str(), nullptr);
     std::lock_guard lock(mutex);
     for (auto* q : {&completed, &pending_in, &discarded, &orphaned})
       for (auto& u : *q) release(u);
@@ -266,13 +269,14 @@ struct UmockdevUsbDevice::Impl {
       if (error) g_error_free(error);
       return s;
     }
-    if (!umockdev_testbed_attach_ioctl(testbed, devnode.c_str(), handler, &error)) {
+    if (!attached && !umockdev_testbed_attach_ioctl(testbed, devnode.c_str(), handler, &error)) {
       Status s = IoError(std::string("umockdev: attaching the ioctl handler to ") + devnode + " failed: " +
                          (error ? error->message : "unknown error"));
       if (error) g_error_free(error);
       umockdev_testbed_remove_device(testbed, syspath.c_str());
       return s;
     }
+    attached = true;
     present = true;
     return Status::Ok();
   }
@@ -334,10 +338,7 @@ UmockdevUsbDevice::~UmockdevUsbDevice() = default;
 
 Status UmockdevUsbDevice::remove() {
   if (!impl_->present) return Status::Ok();
-  // The node goes before its ioctl listener: while a node exists its listener answers, so a host
-  // that opens it in the meantime never finds a socket that refuses (libumockdev-preload exits).
-  umockdev_testbed_remove_device(impl_->testbed, impl_->syspath.c_str());
-  umockdev_testbed_detach_ioctl(impl_->testbed, impl_->devnode.c_str(), nullptr);
+  umockdev_testbed_remove_device(impl_->testbed, impl_->syspath.c_str());  // the handler stays attached (Impl::attached)
   impl_->present = false;
   std::lock_guard lock(impl_->mutex);
   // The fds open now belong to the removed device; their URBs stay theirs, to be reaped.

@@ -173,7 +173,10 @@ TEST_F(UsbUmockdev, RepeatedUnplugsLeaveNoDescriptorOpen) {
   ASSERT_TRUE((*dev)->home().ok());
   size_t after_first = 0;
   for (int cycle = 0; cycle < 6; ++cycle) {
-    Result<RigDevice::StartedMove> m = (*dev)->start_move_to(cycle % 2 ? 2.0 : 50.0);
+    // 50 deg from wherever the last cut left the stage (~140 ms real), so that the cut at 40 ms
+    // always lands mid-move.
+    const double at = (*dev)->last_status().position_deg;
+    Result<RigDevice::StartedMove> m = (*dev)->start_move_to(at < 0 ? at + 50.0 : at - 50.0);
     ASSERT_TRUE(m.ok()) << m.status().to_string();
     std::thread cable([this] {
       std::this_thread::sleep_for(std::chrono::milliseconds(40));
