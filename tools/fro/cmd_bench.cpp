@@ -10,10 +10,12 @@
 //                  object on 10 % of the field, full-field RGB-D, a sequence where a small region
 //                  changes), at --adaptive-size (quarter, half or full of the offline size)
 #include <algorithm>
+#include <optional>
 #include <cstdio>
 #include <sstream>
 
 #include "core/atomic_file.h"
+#include "core/host_probe.h"
 #include "solver/baseline/bench_scenes.h"
 #include "solver/baseline/harness.h"
 #include "tools/cli/command.h"
@@ -95,6 +97,9 @@ class BenchCommand final : public cli::Command {
              "realtime, --skip-unchanged: the share of every view's rows each frame refreshes besides the changed ones, "
              "cycling over the rows (default 0.0625; 0: only the changed)");
     o.option("--out", &out_, "also write the JSON to this file (atomically)");
+    o.flag("--no-host-probe", &no_host_probe_,
+           "skip the host probe (multiply-add, memory-read and dependent-load rates before and after the cases, about 0.5 s each: "
+           "what the shared host gave at the time, reported as \"host\")");
   }
   int run(const cli::Context& ctx) override {
     Result<nlohmann::json> out = compute();
@@ -175,7 +180,27 @@ class BenchCommand final : public cli::Command {
     return j;
   }
 
+  static nlohmann::json host_json(const HostProbe& p) {
+    return {{"fma_gflops_one_thread", p.fma_gflops_one_thread}, {"fma_gflops_all_threads", p.fma_gflops_all_threads},
+            {"threads", p.threads}, {"read_gbps_one_thread", p.read_gbps_one_thread}, {"chase_ns", p.chase_ns},
+            {"probe_s", p.seconds}};
+  }
+
+  // The cases, with the host's state before and after them (core/host_probe.h says why).
   Result<nlohmann::json> compute() {
+    std::optional<HostProbe> before;
+    if (!no_host_probe_) {
+      FRO_ASSIGN_OR_RETURN(before, probe_host());
+    }
+    FRO_ASSIGN_OR_RETURN(nlohmann::json out, compute_cases());
+    if (before) {
+      FRO_ASSIGN_OR_RETURN(const HostProbe after, probe_host());
+      out["host"] = {{"before", host_json(*before)}, {"after", host_json(after)}};
+    }
+    return out;
+  }
+
+  Result<nlohmann::json> compute_cases() {
     if (case_ != "offline" && case_ != "offline_exact" && case_ != "realtime" && case_ != "adaptive" && case_ != "numerics" &&
         case_ != "all")
       return InvalidArgument("--case: expected offline|offline_exact|realtime|adaptive|numerics|all, got '" + case_ + "'");
@@ -470,6 +495,17 @@ class BenchCommand final : public cli::Command {
       }
       os << (c["goal_met"].get<bool>() ? "   goal met" : "   goal NOT met") << "\n";
     }
+    if (j.contains("host")) {
+      const auto& b = j["host"]["before"];
+      const auto& a = j["host"]["after"];
+      std::snprintf(line, sizeof line,
+                    "host           multiply-adds %.1f GFLOP/s on 1 thread (%.1f on %d), reads %.1f GB/s, dependent loads %.1f ns; "
+                    "after: %.1f (%.1f), %.1f GB/s, %.1f ns\n",
+                    b["fma_gflops_one_thread"].get<double>(), b["fma_gflops_all_threads"].get<double>(), b["threads"].get<int>(),
+                    b["read_gbps_one_thread"].get<double>(), b["chase_ns"].get<double>(), a["fma_gflops_one_thread"].get<double>(),
+                    a["fma_gflops_all_threads"].get<double>(), a["read_gbps_one_thread"].get<double>(), a["chase_ns"].get<double>());
+      os << line;
+    }
     return os.str();
   }
 
@@ -485,7 +521,7 @@ class BenchCommand final : public cli::Command {
   std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views,tiles", targets_ = "exact";
   std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
-  bool no_baseline_ = false, no_quality_ = false, grey_ = false;
+  bool no_baseline_ = false, no_quality_ = false, grey_ = false, no_host_probe_ = false;
 };
 
 }  // namespace

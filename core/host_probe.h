@@ -1,0 +1,38 @@
+// How fast this host runs at the moment, measured in a fraction of a second: fused multiply-adds
+// held in registers (on one thread, then on every hardware thread at once), streaming reads from
+// memory, and dependent loads through a buffer the size of a solve's working set. Why: the benchmarks run on shared virtual machines whose speed moves by up to 1.8x within
+// hours, with no steal time reported (docs/PERFORMANCE.md, "Session 14"). A benchmark figure with the
+// host's state recorded beside it can be compared with one taken at another time.
+#pragma once
+
+#include <cstddef>
+
+#include "core/status.h"
+
+namespace fro {
+
+struct HostProbeOptions {
+  double fma_seconds = 0.1;                  // each of the two multiply-add measurements, > 0 and <= 10
+  std::size_t read_bytes = std::size_t{64} << 20;  // the buffer the read measurement streams, >= 1 MiB
+  int read_passes = 2;                       // passes over it, >= 1
+  // The dependent-load measurement: a random cycle through this many bytes (>= 64 KiB), the size of
+  // the solver's per-frame working set, which a quiet host keeps in its shared last-level cache.
+  std::size_t chase_bytes = std::size_t{16} << 20;
+  std::size_t chase_loads = std::size_t{1} << 22;  // loads timed, >= 1024
+};
+Status validate(const HostProbeOptions& options);
+
+struct HostProbe {
+  double fma_gflops_one_thread = 0;   // single-precision FLOP/s (a multiply-add counts 2) / 1e9
+  double fma_gflops_all_threads = 0;  // the same, summed over `threads` threads running at once
+  int threads = 0;                    // std::thread::hardware_concurrency()
+  double read_gbps_one_thread = 0;    // bytes read per second / 1e9, one thread
+  double chase_ns = 0;                // mean time of one dependent load over chase_bytes
+  double seconds = 0;                 // what the probe took, allocation included
+};
+
+// Runs the four measurements one after another. InvalidArgument for bad options (naming the
+// field); ResourceExhausted when the read buffer cannot be allocated.
+Result<HostProbe> probe_host(const HostProbeOptions& options = {});
+
+}  // namespace fro
