@@ -650,6 +650,8 @@ inline Vec8 broadcast8(float w) { return Vec8{} + w; }
 //   BilinearTap; the neighbour steps are the layer's), and a tap that leaves the panel points at a
 //   zero pixel past the end of the blurred image instead of taking a branch; the warp samples 8
 //   taps at a time (AVX2 gathers).
+// - The apply blurs a run of warp items' layer rows just before the run's warps read them, on the
+//   run's thread (apply_over), so that the warps' gathers hit the core's cache.
 // - Buffers live in a scratch pool reused across calls; each call runs one OpenMP region.
 // Every output element is computed by one thread in a fixed order, so results do not depend on the
 // thread count or the schedule.
@@ -732,6 +734,9 @@ class FastModel final : public ForwardModel {
   void adjoint_impl(const float* y, float* x, int C) const { adjoint_over(y, x, C, nullptr); }
 
   struct FastBlock;  // below, with the other work types
+  struct FloatImage;
+  struct ApplyPlan;
+  struct RowSpan;
   struct Scratch;
 
  public:
@@ -896,7 +901,8 @@ class FastModel final : public ForwardModel {
         if (blk->out[j][static_cast<size_t>(row)].lo <= blk->out[j][static_cast<size_t>(row)].hi)
           blk->out_items.push_back({static_cast<int>(j), row});
     }
-    for (size_t t = 0; t < G * L; ++t)
+    // The blur's own items: only the apply of a model with a filter2D kernel blurs before it warps.
+    for (size_t t = 0; t < G * L && !all_direct_; ++t)
       for (int row = 0; row < layers_[t % L].height; ++row)
         if (blk->read[t][static_cast<size_t>(row)].lo <= blk->read[t][static_cast<size_t>(row)].hi)
           blk->blur_items.push_back({static_cast<int>(t), row});
@@ -904,6 +910,7 @@ class FastModel final : public ForwardModel {
       for (const IndexRange& run : blk->family_rows[f])
         for (std::int64_t r0 = run.begin; r0 < run.end; r0 += kWarpBlock)
           blk->warp_items.push_back({static_cast<int>(f), r0, std::min(run.end, r0 + kWarpBlock)});
+    blk->apply_plan = make_apply_plan(blk->warp_items);
     // 5. What the block says of itself: its rows of y, view after view, and its columns of x.
     for (int v = 0; v < num_views(); ++v)
       for (const IndexRange& run : blk->family_rows[static_cast<size_t>(family_of[static_cast<size_t>(v)])])
@@ -937,7 +944,22 @@ class FastModel final : public ForwardModel {
 
  private:
   // The products over the whole problem (blk null) or a block of it.
+  //
+  // y = P x (on a block's rows, with blk). Each unit of parallel work is a run of warp items in the
+  // order of their rows: its thread blurs the layer rows the run reads, into its own images, just
+  // before the run's warps read them. Why: the warps' gathers then find the blurred pixels in the
+  // core's cache. Blurring every row first and warping after (still done where a kernel goes
+  // through filter2D) left 3 to 30 MB of blurred images for the warps to fetch from a shared cache
+  // and memory, whose latency on this project's hosts is 150 ns at 16 MB against 18 ns at 2 MB
+  // (`fro bench`'s host probe). The rows at the edges of the runs are blurred twice, by the two
+  // runs; each blurred value is the same correlation whichever thread computes it, so y keeps its
+  // bits for any thread count.
   void apply_over(const float* x, float* y, int C, const FastBlock* blk) const {
+    if (all_direct_) {
+      apply_in_runs(x, y, C, blk ? blk->apply_plan : apply_plan_, blk ? blk->read : touched_,
+                    (blk ? blk->kept_rows_total : rows()) > 32768);
+      return;
+    }
     const std::int64_t L = num_layers();
     ScratchLease lease(*this, C);
     Scratch& sc = lease.get();
@@ -965,17 +987,69 @@ class FastModel final : public ForwardModel {
 #pragma omp for schedule(dynamic)
       for (std::int64_t i = 0; i < warp_items; ++i) {
         const WarpItem& w = warps[static_cast<size_t>(i)];
-        warp_family(static_cast<size_t>(w.family), w.r0, w.r1, sc, C, y);
+        warp_family(static_cast<size_t>(w.family), w.r0, w.r1, sc.blurred.data(), C, y);
+      }
+    }
+  }
+
+  void apply_in_runs(const float* x, float* y, int C, const ApplyPlan& plan, const std::vector<std::vector<RowSpan>>& spans,
+                     bool parallel) const {
+    const std::int64_t L = num_layers();
+    const size_t G = group_views_.size(), n = plan.items.size();
+    ScratchLease lease(*this, C);
+    Scratch& sc = lease.get();
+    const int threads = parallel ? omp_get_max_threads() : 1;
+    while (static_cast<int>(sc.thread_blurred.size()) < threads - 1) sc.thread_blurred.push_back(make_blurred_images(C));
+    // Runs of about equal rows, two per thread (the dynamic schedule evens out a slow core).
+    std::int64_t total = 0;
+    for (const WarpItem& w : plan.items) total += w.r1 - w.r0;
+    const std::int64_t runs = parallel ? std::max<std::int64_t>(1, std::min<std::int64_t>(2 * threads, static_cast<std::int64_t>(n))) : 1;
+    std::vector<size_t> run_begin{0};
+    std::int64_t rows_so_far = 0;
+    for (size_t i = 0; i < n; ++i) {
+      rows_so_far += plan.items[i].r1 - plan.items[i].r0;
+      if (static_cast<std::int64_t>(run_begin.size()) < runs && rows_so_far * runs >= total * static_cast<std::int64_t>(run_begin.size()))
+        run_begin.push_back(i + 1);
+    }
+    run_begin.push_back(n);
+    const std::int64_t n_runs = static_cast<std::int64_t>(run_begin.size()) - 1;
+#pragma omp parallel for schedule(dynamic) if (parallel)
+    for (std::int64_t u = 0; u < n_runs; ++u) {
+      const int thread = omp_get_thread_num();
+      std::vector<FloatImage>& images = thread == 0 ? sc.blurred : sc.thread_blurred[static_cast<size_t>(thread - 1)];
+      const size_t b = run_begin[static_cast<size_t>(u)], e = run_begin[static_cast<size_t>(u) + 1];
+      // Per layer, the last row blurred so far: the run starts above the first row it reads.
+      std::vector<int> last_done(static_cast<size_t>(L));
+      for (std::int64_t j = 0; j < L; ++j) {
+        int first = layers_[static_cast<size_t>(j)].height;
+        for (size_t i = b; i < e; ++i) first = std::min(first, plan.first_row[i * L + j]);
+        last_done[j] = first - 1;
+      }
+      for (size_t i = b; i < e; ++i) {
+        for (std::int64_t j = 0; j < L; ++j) {
+          const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
+          const float* src = x + layer_offset(static_cast<int>(j)) * C;
+          while (last_done[j] < plan.last_row[i * L + j]) {
+            const int row = ++last_done[j];
+            for (size_t g = 0; g < G; ++g) {
+              const size_t t = g * static_cast<size_t>(L) + static_cast<size_t>(j);
+              const RowSpan span = spans[t][static_cast<size_t>(row)];
+              if (span.lo <= span.hi)
+                correlate_span(src, lg, kernels_[t].taps, row, span, images[t].data() + static_cast<std::int64_t>(row) * lg.width * C, false, C);
+            }
+          }
+        }
+        warp_family(static_cast<size_t>(plan.items[i].family), plan.items[i].r0, plan.items[i].r1, images.data(), C, y);
       }
     }
   }
 
   // Rows [r0, r1) of every view of family f: y = the sum over layers of the warped blurred layers.
-  void warp_family(size_t f, std::int64_t r0, std::int64_t r1, const Scratch& sc, int C, float* y) const {
+  void warp_family(size_t f, std::int64_t r0, std::int64_t r1, const FloatImage* blurred, int C, float* y) const {
     const std::int64_t L = num_layers(), R = rows_per_view();
     const std::vector<int>& fam = families_[f];
     if (C != 1) {
-      for (int v : fam) warp_view_channels(f, v, sc, r0, r1, C, y);
+      for (int v : fam) warp_view_channels(f, v, blurred, r0, r1, C, y);
       return;
     }
     if (L <= kMaxFusedLayers && fam.size() <= kMaxFusedViews) {
@@ -993,7 +1067,7 @@ class FastModel final : public ForwardModel {
       const size_t nv = fam.size();
       for (size_t k = 0; k < nv; ++k) {
         ys[k] = y + view_offset(fam[k]);
-        for (std::int64_t j = 0; j < L; ++j) imgs[k][j] = sc.blurred[static_cast<size_t>(view_group_[fam[k]] * L + j)].data();
+        for (std::int64_t j = 0; j < L; ++j) imgs[k][j] = blurred[static_cast<size_t>(view_group_[fam[k]] * L + j)].data();
       }
       // View by view over a block of rows whose taps stay in L1: the layers of a view fused.
       for (size_t k = 0; k < nv; ++k) {
@@ -1023,7 +1097,7 @@ class FastModel final : public ForwardModel {
       float* yv = y + view_offset(v);
       for (std::int64_t j = 0; j < L; ++j) {
         const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
-        const float* img = sc.blurred[static_cast<size_t>(view_group_[v] * L + j)].data();
+        const float* img = blurred[static_cast<size_t>(view_group_[v] * L + j)].data();
         const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
         const std::int32_t* idx = tap_index_.data() + base;
         const float* fx = tap_fx_.data() + base;
@@ -1227,6 +1301,12 @@ class FastModel final : public ForwardModel {
     int family;
     std::int64_t r0, r1;
   };
+  // The apply's warp items in the order of their first row, and the layer rows each one reads:
+  // what apply_over needs to blur the rows a run of items reads just before they read them.
+  struct ApplyPlan {
+    std::vector<WarpItem> items;
+    std::vector<int> first_row, last_row;  // [item * L + layer]; first > last: the item reads none
+  };
   // The fast model's block (make_block below): its rows per family, and what their products read
   // and write. Each piece is the full model's, restricted: the blur on the layer pixels the block's
   // taps read, the warps and splats of its rows, the adjoint's correlation where it can reach the
@@ -1243,6 +1323,7 @@ class FastModel final : public ForwardModel {
     std::vector<std::vector<RowSpan>> group_out;  // [group * L + layer][layer row]: within `out`, where the group's correlation reaches
     std::vector<WorkItem> blur_items, out_items;
     std::vector<WarpItem> warp_items;
+    ApplyPlan apply_plan;
     std::int64_t kept_rows_total = 0;  // rows of y in the block
     const FastModel* owner = nullptr;   // the model whose taps and spans these are
   };
@@ -1275,7 +1356,10 @@ class FastModel final : public ForwardModel {
   };
   struct Scratch {
     int channels = 1;                  // interleaved channels of every image
-    std::vector<FloatImage> blurred;   // [group * L + layer]
+    std::vector<FloatImage> blurred;   // [group * L + layer]: thread 0's blurred layers
+    // Every other thread's own blurred layers ([thread - 1][group * L + layer]), made by the first
+    // parallel apply: each thread blurs the rows its own warps read.
+    std::vector<std::vector<FloatImage>> thread_blurred;
     // The adjoint's splat images (zero outside the touched spans) and whole-layer correlations,
     // made by the first adjoint: a model that only applies (the fast targets) never needs them.
     bool adjoint_ready = false;
@@ -1463,20 +1547,50 @@ class FastModel final : public ForwardModel {
     warp_items_.clear();
     for (size_t f = 0; f < families_.size(); ++f)
       for (std::int64_t r0 = 0; r0 < R; r0 += kWarpBlock) warp_items_.push_back({static_cast<int>(f), r0, std::min(R, r0 + kWarpBlock)});
+    apply_plan_ = make_apply_plan(warp_items_);
+    all_direct_ = std::all_of(kernels_.begin(), kernels_.end(), [](const FastKernel& k) { return k.direct; });
+  }
+
+  ApplyPlan make_apply_plan(const std::vector<WarpItem>& items) const {
+    const std::int64_t L = num_layers(), R = rows_per_view();
+    ApplyPlan plan;
+    plan.items = items;
+    std::stable_sort(plan.items.begin(), plan.items.end(), [](const WarpItem& a, const WarpItem& b) { return a.r0 < b.r0; });
+    const size_t n = plan.items.size();
+    plan.first_row.assign(n * static_cast<size_t>(L), 0);
+    plan.last_row.assign(n * static_cast<size_t>(L), -1);
+    for (size_t i = 0; i < n; ++i)
+      for (std::int64_t j = 0; j < L; ++j) {
+        const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
+        const std::int32_t* idx = tap_index_.data() + (static_cast<std::int64_t>(plan.items[i].family) * L + j) * R;
+        int lo = lg.height, hi = -1;
+        for (std::int64_t r = plan.items[i].r0; r < plan.items[i].r1; ++r) {
+          if (idx[r] == lg.zero_index) continue;
+          const int row = idx[r] / lg.width;  // the tap's top row; the bilinear neighbour is the next one
+          lo = std::min(lo, row), hi = std::max(hi, row + (lg.step_y ? 1 : 0));
+        }
+        plan.first_row[i * L + j] = lo, plan.last_row[i * L + j] = hi;
+      }
+    return plan;
   }
 
   std::unique_ptr<Scratch> make_scratch(int C) const {
     auto s = std::make_unique<Scratch>();
     s->channels = C;
+    s->blurred = make_blurred_images(C);
+    return s;
+  }
+  // One set of blurred layers: uninitialised but for the zero pixel's padding (FloatImage).
+  std::vector<FloatImage> make_blurred_images(int C) const {
     const size_t L = layers_.size(), G = group_views_.size();
-    s->blurred.resize(G * L);
+    std::vector<FloatImage> images(G * L);
     for (size_t t = 0; t < G * L; ++t) {
       const LayerGeometry& lg = layers_[t % L];
       const size_t image = static_cast<size_t>(lg.width) * lg.height * C;
-      s->blurred[t].values.reset(new float[scratch_image_floats(lg, C)]);
-      std::fill(s->blurred[t].data() + image, s->blurred[t].data() + scratch_image_floats(lg, C), 0.f);
+      images[t].values.reset(new float[scratch_image_floats(lg, C)]);
+      std::fill(images[t].data() + image, images[t].data() + scratch_image_floats(lg, C), 0.f);
     }
-    return s;
+    return images;
   }
   void prepare_adjoint(Scratch& s) const {
     if (s.adjoint_ready) return;
@@ -1522,7 +1636,7 @@ class FastModel final : public ForwardModel {
   // One view's warp over rows [r0, r1) of family f for C interleaved channels:
   // y[r C + c] = sum over layers, in layer order, of the bilinear sample of channel c of the view's
   // blurred layer (the operations of the C = 1 path, channel by channel).
-  void warp_view_channels(size_t f, int v, const Scratch& sc, std::int64_t r0, std::int64_t r1, int C, float* y) const {
+  void warp_view_channels(size_t f, int v, const FloatImage* blurred, std::int64_t r0, std::int64_t r1, int C, float* y) const {
     const std::int64_t L = num_layers(), R = rows_per_view();
     float* yv = y + view_offset(v) * C;
     const float* img[kMaxFusedLayers];
@@ -1534,7 +1648,7 @@ class FastModel final : public ForwardModel {
       for (std::int64_t k = 0; k < nl; ++k) {
         const std::int64_t j = j0 + k;
         const std::int64_t base = (static_cast<std::int64_t>(f) * L + j) * R;
-        img[k] = sc.blurred[static_cast<size_t>(view_group_[v] * L + j)].data();
+        img[k] = blurred[static_cast<size_t>(view_group_[v] * L + j)].data();
         idx[k] = tap_index_.data() + base, fxs[k] = tap_fx_.data() + base, fys[k] = tap_fy_.data() + base;
         sx[k] = layers_[static_cast<size_t>(j)].step_x * C, sy[k] = layers_[static_cast<size_t>(j)].step_y * C;
       }
@@ -1790,6 +1904,8 @@ class FastModel final : public ForwardModel {
   std::vector<std::vector<RowSpan>> adjoint_out_;  // [group * L + layer][layer row]: where P^T can be non-zero
   std::vector<WorkItem> apply_items_, adjoint_items_;
   std::vector<WarpItem> warp_items_;  // the full apply's: every family, in blocks of kWarpBlock rows
+  ApplyPlan apply_plan_;     // the full apply's (make_apply_plan)
+  bool all_direct_ = true;   // every kernel is summed directly (none goes through filter2D)
   mutable std::mutex pool_mutex_;
   mutable std::vector<std::unique_ptr<Scratch>> pool_;
 };

@@ -200,5 +200,32 @@ TEST(ParallelFastModelTest, IdenticalAcrossThreadCountsCallsAndConcurrentCallers
   EXPECT_EQ(d2, b1);
 }
 
+// The apply blurs, in each run of warp items, the layer rows the run reads just before its warps
+// read them, into the images of the thread that takes the run (FastModel::apply_over). A row it
+// failed to blur would keep what the last product left there: a second product with other layers
+// then differs from the same product on a fresh model. Gazes up and down: a run's items then start
+// on different layer rows (the first item of a run is not the one that reads the highest row).
+TEST(ParallelFastModelTest, EveryProductBlursAllTheRowsItsWarpsRead) {
+  const std::vector<optics::Gaze> gazes{{-10, 6}, {0, -6}, {10, 0}, {0, 6}};
+  const ModelSetup s = setup_of(optics::LayerStack::with_depths({1.0, 0.4}, {140, 70, 38, 19}), {240, 120, 38, 19},
+                                optics::ViewerModel::paper_eye(), {0.4, 0.7, 1.0}, gazes, 5, false);
+  auto used = make_forward_model(ModelKind::kFast, s);
+  ASSERT_TRUE(used.ok());
+  ASSERT_GT((*used)->rows(), 32768);
+  const auto x1 = random_vector(static_cast<size_t>((*used)->cols()), 11), x2 = random_vector(static_cast<size_t>((*used)->cols()), 12);
+  for (int threads : {2, 3}) {
+    omp_set_num_threads(threads);
+    std::vector<float> first(static_cast<size_t>((*used)->rows())), second(first.size()), fresh(first.size());
+    (*used)->apply(x1.data(), first.data());
+    (*used)->apply(x2.data(), second.data());
+    auto other = make_forward_model(ModelKind::kFast, s);
+    ASSERT_TRUE(other.ok());
+    (*other)->apply(x2.data(), fresh.data());
+    EXPECT_EQ(second, fresh) << threads << " threads";
+    EXPECT_LT(relative_max_difference(second, reference_apply(s, x2)), 2e-6) << threads << " threads";
+  }
+  omp_set_num_threads(omp_get_num_procs());
+}
+
 }  // namespace
 }  // namespace fro::solver
