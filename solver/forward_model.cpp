@@ -651,7 +651,8 @@ inline Vec8 broadcast8(float w) { return Vec8{} + w; }
 //   zero pixel past the end of the blurred image instead of taking a branch; the warp samples 8
 //   taps at a time (AVX2 gathers).
 // - The apply blurs a run of warp items' layer rows just before the run's warps read them, on the
-//   run's thread (apply_over), so that the warps' gathers hit the core's cache.
+//   run's thread (apply_over), and the adjoint correlates a layer row as soon as its splats are
+//   done (adjoint_in_runs), so that the products read what they just wrote from the core's cache.
 // - Buffers live in a scratch pool reused across calls; each call runs one OpenMP region.
 // Every output element is computed by one thread in a fixed order, so results do not depend on the
 // thread count or the schedule.
@@ -908,8 +909,10 @@ class FastModel final : public ForwardModel {
           blk->blur_items.push_back({static_cast<int>(t), row});
     for (size_t f = 0; f < F; ++f)
       for (const IndexRange& run : blk->family_rows[f])
-        for (std::int64_t r0 = run.begin; r0 < run.end; r0 += kWarpBlock)
-          blk->warp_items.push_back({static_cast<int>(f), r0, std::min(run.end, r0 + kWarpBlock)});
+        for (std::int64_t r0 = run.begin, r1 = 0; r0 < run.end; r0 = r1) {  // cut at the bands of kWarpBlock rows
+          r1 = std::min(run.end, (r0 / kWarpBlock + 1) * kWarpBlock);
+          blk->warp_items.push_back({static_cast<int>(f), r0, r1});
+        }
     blk->apply_plan = make_apply_plan(blk->warp_items);
     // 5. What the block says of itself: its rows of y, view after view, and its columns of x.
     for (int v = 0; v < num_views(); ++v)
@@ -1179,7 +1182,7 @@ class FastModel final : public ForwardModel {
   }
 
   void adjoint_over(const float* y, float* x, int C, const FastBlock* blk) const {
-    const std::int64_t L = num_layers(), G = static_cast<std::int64_t>(group_views_.size()), R = rows_per_view();
+    const std::int64_t L = num_layers(), G = static_cast<std::int64_t>(group_views_.size());
     ScratchLease lease(*this, C);
     Scratch& sc = lease.get();
     prepare_adjoint(sc);
@@ -1189,6 +1192,11 @@ class FastModel final : public ForwardModel {
     const std::int64_t threads = parallel ? omp_get_max_threads() : 1;
     const std::int64_t chunks = std::clamp<std::int64_t>((threads + L - 1) / L, 1, G);
     const std::int64_t targets = L * chunks;
+    if (all_direct_ && chunks == 1) {
+      adjoint_in_runs(y, x, C, blk, sc, parallel);
+      return;
+    }
+    const ApplyPlan& plan = blk ? blk->apply_plan : apply_plan_;
     const std::vector<WorkItem>& out_items = blk ? blk->out_items : adjoint_items_;
     const std::int64_t items = static_cast<std::int64_t>(out_items.size());
 #pragma omp parallel if (parallel)
@@ -1214,13 +1222,8 @@ class FastModel final : public ForwardModel {
             std::fill(a, a + scratch_image_floats(lg, C), 0.f);
           }
         }
-        for (size_t f = 0; f < families_.size(); ++f) {
-          if (!blk) {
-            splat_family(f, j, g0, g1, 0, R, sc, y, C);
-            continue;
-          }
-          for (const IndexRange& run : blk->family_rows[f]) splat_family(f, j, g0, g1, run.begin, run.end, sc, y, C);
-        }
+        // In the plan's order (band of rows, then family), as adjoint_in_runs: the same bits.
+        for (const WarpItem& it : plan.items) splat_family(static_cast<size_t>(it.family), j, g0, g1, it.r0, it.r1, sc, y, C);
         for (std::int64_t g = g0; g < g1; ++g) {
           const size_t img = static_cast<size_t>(g * L + j);
           if (!kernels_[img].direct) blur_whole(sc.acc[img].data(), sc.corr[img].data(), lg, kernels_[img], true, C);
@@ -1230,37 +1233,84 @@ class FastModel final : public ForwardModel {
 #pragma omp for schedule(dynamic, 4)
       for (std::int64_t i = 0; i < items; ++i) {
         const WorkItem& w = out_items[static_cast<size_t>(i)];
-        const size_t j = static_cast<size_t>(w.target);
-        const LayerGeometry& lg = layers_[j];
-        const std::int64_t row_len = static_cast<std::int64_t>(lg.width) * C;
-        float* xr = x + layer_offset(static_cast<int>(j)) * C + static_cast<std::int64_t>(w.row) * row_len;
-        if (blk) {
-          // Where a group's output and the full product's differ, that group adds exactly 0 (only
-          // the block's rows splat within its reach of a block column), so the columns get the full
-          // product's bits.
-          const RowSpan span = blk->out[j][static_cast<size_t>(w.row)];
-          std::fill(xr + static_cast<std::int64_t>(span.lo) * C, xr + static_cast<std::int64_t>(span.hi + 1) * C, 0.f);
-          for (std::int64_t g = 0; g < G; ++g) {
-            const size_t t = static_cast<size_t>(g * L) + j;
-            const RowSpan gs = blk->group_out[t][static_cast<size_t>(w.row)];
-            if (gs.lo <= gs.hi) correlate_span(sc.acc[t].data(), lg, kernels_[t].flipped, w.row, gs, xr, true, C);
-          }
-          continue;
-        }
-        std::fill(xr, xr + row_len, 0.f);
-        for (std::int64_t g = 0; g < G; ++g) {
-          const size_t t = static_cast<size_t>(g * L) + j;
-          const FastKernel& k = kernels_[t];
-          if (k.direct) {
-            const RowSpan span = adjoint_out_[t][static_cast<size_t>(w.row)];
-            if (span.lo <= span.hi) correlate_span(sc.acc[t].data(), lg, k.flipped, w.row, span, xr, true, C);
-          } else {
-            const float* c = sc.corr[t].data() + static_cast<std::int64_t>(w.row) * row_len;
-#pragma omp simd
-            for (std::int64_t e = 0; e < row_len; ++e) xr[e] += c[e];
-          }
-        }
+        correlate_adjoint_row(static_cast<size_t>(w.target), w.row, sc, x, C, blk);
       }
+    }
+  }
+
+  // Row `row` of layer j of x = P^T y from the splat images (a block: on its output span only).
+  void correlate_adjoint_row(size_t j, int row, const Scratch& sc, float* x, int C, const FastBlock* blk) const {
+    const std::int64_t L = num_layers(), G = static_cast<std::int64_t>(group_views_.size());
+    const LayerGeometry& lg = layers_[j];
+    const std::int64_t row_len = static_cast<std::int64_t>(lg.width) * C;
+    float* xr = x + layer_offset(static_cast<int>(j)) * C + static_cast<std::int64_t>(row) * row_len;
+    if (blk) {
+      // Where a group's output and the full product's differ, that group adds exactly 0 (only
+      // the block's rows splat within its reach of a block column), so the columns get the full
+      // product's bits.
+      const RowSpan span = blk->out[j][static_cast<size_t>(row)];
+      if (span.lo > span.hi) return;
+      std::fill(xr + static_cast<std::int64_t>(span.lo) * C, xr + static_cast<std::int64_t>(span.hi + 1) * C, 0.f);
+      for (std::int64_t g = 0; g < G; ++g) {
+        const size_t t = static_cast<size_t>(g * L) + j;
+        const RowSpan gs = blk->group_out[t][static_cast<size_t>(row)];
+        if (gs.lo <= gs.hi) correlate_span(sc.acc[t].data(), lg, kernels_[t].flipped, row, gs, xr, true, C);
+      }
+      return;
+    }
+    std::fill(xr, xr + row_len, 0.f);
+    for (std::int64_t g = 0; g < G; ++g) {
+      const size_t t = static_cast<size_t>(g * L) + j;
+      const FastKernel& k = kernels_[t];
+      if (k.direct) {
+        const RowSpan span = adjoint_out_[t][static_cast<size_t>(row)];
+        if (span.lo <= span.hi) correlate_span(sc.acc[t].data(), lg, k.flipped, row, span, xr, true, C);
+      } else {
+        const float* c = sc.corr[t].data() + static_cast<std::int64_t>(row) * row_len;
+#pragma omp simd
+        for (std::int64_t e = 0; e < row_len; ++e) xr[e] += c[e];
+      }
+    }
+  }
+
+  // The adjoint when each thread takes whole layers (every focus group of one): the thread zeroes
+  // the splat images' rows just before the first splat into them, splats the plan's items in
+  // order, and correlates each row of the layer as soon as no later item can splat within the
+  // kernels' reach of it. Why: the correlation then reads splat images the thread has just
+  // written, from its cache (apply_over says why that matters on this project's hosts). The splat
+  // order is the plan's, as in the two-pass path, so both give the same bits.
+  void adjoint_in_runs(const float* y, float* x, int C, const FastBlock* blk, Scratch& sc, bool parallel) const {
+    const std::int64_t L = num_layers(), G = static_cast<std::int64_t>(group_views_.size());
+    const ApplyPlan& plan = blk ? blk->apply_plan : apply_plan_;
+    const size_t n = plan.items.size();
+#pragma omp parallel for schedule(dynamic) if (parallel)
+    for (std::int64_t j = 0; j < L; ++j) {
+      const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
+      // How far a correlation reaches up or down, over the groups' kernels.
+      int reach = 0;
+      for (std::int64_t g = 0; g < G; ++g)
+        for (const KernelTap& kt : kernels_[static_cast<size_t>(g * L + j)].flipped) reach = std::max(reach, std::abs(kt.dr));
+      // The lowest first row of the items from i on.
+      std::vector<int> first_from(n + 1, lg.height + reach + 1);
+      for (size_t i = n; i-- > 0;) first_from[i] = std::min(first_from[i + 1], plan.first_row[i * L + j]);
+      int zeroed = first_from[0] - 1;  // rows above the first row any item splats never receive one
+      int next = 0;                    // the next row to correlate
+      for (size_t i = 0; i < n; ++i) {
+        for (; zeroed < plan.last_row[i * L + j];) {
+          const int r = ++zeroed;
+          for (std::int64_t g = 0; g < G; ++g) {
+            const size_t img = static_cast<size_t>(g * L + j);
+            const RowSpan span = (blk ? blk->cleared[static_cast<size_t>(j)] : touched_[img])[static_cast<size_t>(r)];
+            if (span.lo <= span.hi)
+              std::fill(sc.acc[img].data() + (static_cast<std::int64_t>(r) * lg.width + span.lo) * C,
+                        sc.acc[img].data() + (static_cast<std::int64_t>(r) * lg.width + span.hi + 1) * C, 0.f);
+          }
+        }
+        splat_family(static_cast<size_t>(plan.items[i].family), j, 0, G, plan.items[i].r0, plan.items[i].r1, sc, y, C);
+        // Rows up to first_from[i + 1] - reach - 1 read only rows no later item splats.
+        for (; next < lg.height && next + reach < first_from[i + 1]; ++next) correlate_adjoint_row(static_cast<size_t>(j), next, sc, x, C, blk);
+      }
+      for (; next < lg.height; ++next) correlate_adjoint_row(static_cast<size_t>(j), next, sc, x, C, blk);
     }
   }
   static constexpr std::int64_t kWarpBlock = 1024;  // rows per unit of warp work (their taps fit in L1)
@@ -1555,7 +1605,13 @@ class FastModel final : public ForwardModel {
     const std::int64_t L = num_layers(), R = rows_per_view();
     ApplyPlan plan;
     plan.items = items;
-    std::stable_sort(plan.items.begin(), plan.items.end(), [](const WarpItem& a, const WarpItem& b) { return a.r0 < b.r0; });
+    // Bands of kWarpBlock rows (the items never cross one), then families, then rows: an order that
+    // does not depend on how a block's runs are cut, so that a pixel of a block's splat images adds
+    // its rows' values in the full product's order.
+    std::sort(plan.items.begin(), plan.items.end(), [](const WarpItem& a, const WarpItem& b) {
+      const std::int64_t ba = a.r0 / kWarpBlock, bb = b.r0 / kWarpBlock;
+      return ba != bb ? ba < bb : a.family != b.family ? a.family < b.family : a.r0 < b.r0;
+    });
     const size_t n = plan.items.size();
     plan.first_row.assign(n * static_cast<size_t>(L), 0);
     plan.last_row.assign(n * static_cast<size_t>(L), -1);

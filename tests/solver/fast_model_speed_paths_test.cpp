@@ -227,5 +227,32 @@ TEST(ParallelFastModelTest, EveryProductBlursAllTheRowsItsWarpsRead) {
   omp_set_num_threads(omp_get_num_procs());
 }
 
+// With at most as many threads as layers, each thread splats and correlates whole layers and
+// correlates a row as soon as its splats are done (FastModel::adjoint_in_runs); with more threads the
+// groups of a layer are split and the adjoint splats everything first. Both splat in the plan's
+// order, so every thread count gives the same bits, grey and colour.
+TEST(ParallelFastModelTest, TheAdjointHasTheSameBitsForEveryThreadCount) {
+  const std::vector<optics::Gaze> gazes{{-10, 6}, {0, -6}, {10, 0}, {0, 6}};
+  const ModelSetup s = setup_of(optics::LayerStack::with_depths({1.0, 0.4}, {140, 70, 38, 19}), {240, 120, 38, 19},
+                                optics::ViewerModel::paper_eye(), {0.4, 0.7, 1.0}, gazes, 5, false);
+  auto P = make_forward_model(ModelKind::kFast, s);
+  ASSERT_TRUE(P.ok());
+  ASSERT_GT((*P)->rows(), 32768);
+  for (int C : {1, 3}) {
+    const auto y = random_vector(static_cast<size_t>((*P)->rows() * C), 13);
+    std::vector<std::vector<float>> out;
+    for (int threads : {1, 2, 3, 4}) {
+      omp_set_num_threads(threads);
+      out.emplace_back(static_cast<size_t>((*P)->cols() * C), -1.f);
+      (*P)->adjoint_channels(y.data(), out.back().data(), C);
+    }
+    for (size_t k = 1; k < out.size(); ++k) {
+      EXPECT_EQ(out[k], out[0]) << C << " channels, " << k + 1 << " threads";
+    }
+    if (C == 1) EXPECT_LT(relative_max_difference(out[0], reference_adjoint(s, y)), 2e-6);
+  }
+  omp_set_num_threads(omp_get_num_procs());
+}
+
 }  // namespace
 }  // namespace fro::solver
