@@ -200,15 +200,21 @@ TEST(ParallelFastModelTest, IdenticalAcrossThreadCountsCallsAndConcurrentCallers
   EXPECT_EQ(d2, b1);
 }
 
+// 240x120 retina (above the parallel paths' threshold), 12 views with gazes up and down: the rows of
+// the families' warp items start on different layer rows.
+ModelSetup gazes_up_and_down_setup() {
+  const std::vector<optics::Gaze> gazes{{-10, 6}, {0, -6}, {10, 0}, {0, 6}};
+  return setup_of(optics::LayerStack::with_depths({1.0, 0.4}, {140, 70, 38, 19}), {240, 120, 38, 19}, optics::ViewerModel::paper_eye(),
+                  {0.4, 0.7, 1.0}, gazes, 5, false);
+}
+
 // The apply blurs, in each run of warp items, the layer rows the run reads just before its warps
 // read them, into the images of the thread that takes the run (FastModel::apply_over). A row it
 // failed to blur would keep what the last product left there: a second product with other layers
 // then differs from the same product on a fresh model. Gazes up and down: a run's items then start
 // on different layer rows (the first item of a run is not the one that reads the highest row).
 TEST(ParallelFastModelTest, EveryProductBlursAllTheRowsItsWarpsRead) {
-  const std::vector<optics::Gaze> gazes{{-10, 6}, {0, -6}, {10, 0}, {0, 6}};
-  const ModelSetup s = setup_of(optics::LayerStack::with_depths({1.0, 0.4}, {140, 70, 38, 19}), {240, 120, 38, 19},
-                                optics::ViewerModel::paper_eye(), {0.4, 0.7, 1.0}, gazes, 5, false);
+  const ModelSetup s = gazes_up_and_down_setup();
   auto used = make_forward_model(ModelKind::kFast, s);
   ASSERT_TRUE(used.ok());
   ASSERT_GT((*used)->rows(), 32768);
@@ -232,9 +238,7 @@ TEST(ParallelFastModelTest, EveryProductBlursAllTheRowsItsWarpsRead) {
 // groups of a layer are split and the adjoint splats everything first. Both splat in the plan's
 // order, so every thread count gives the same bits, grey and colour.
 TEST(ParallelFastModelTest, TheAdjointHasTheSameBitsForEveryThreadCount) {
-  const std::vector<optics::Gaze> gazes{{-10, 6}, {0, -6}, {10, 0}, {0, 6}};
-  const ModelSetup s = setup_of(optics::LayerStack::with_depths({1.0, 0.4}, {140, 70, 38, 19}), {240, 120, 38, 19},
-                                optics::ViewerModel::paper_eye(), {0.4, 0.7, 1.0}, gazes, 5, false);
+  const ModelSetup s = gazes_up_and_down_setup();
   auto P = make_forward_model(ModelKind::kFast, s);
   ASSERT_TRUE(P.ok());
   ASSERT_GT((*P)->rows(), 32768);
