@@ -253,7 +253,9 @@ TEST(ParallelFastModelTest, TheAdjointHasTheSameBitsForEveryThreadCount) {
     for (size_t k = 1; k < out.size(); ++k) {
       EXPECT_EQ(out[k], out[0]) << C << " channels, " << k + 1 << " threads";
     }
-    if (C == 1) EXPECT_LT(relative_max_difference(out[0], reference_adjoint(s, y)), 2e-6);
+    if (C == 1) {
+      EXPECT_LT(relative_max_difference(out[0], reference_adjoint(s, y)), 2e-6);
+    }
   }
   omp_set_num_threads(omp_get_num_procs());
 }
