@@ -736,7 +736,7 @@ class FastModel final : public ForwardModel {
 
   struct FastBlock;  // below, with the other work types
   struct FloatImage;
-  struct ApplyPlan;
+  struct ProductPlan;
   struct RowSpan;
   struct Scratch;
 
@@ -913,7 +913,7 @@ class FastModel final : public ForwardModel {
           r1 = std::min(run.end, (r0 / kWarpBlock + 1) * kWarpBlock);
           blk->warp_items.push_back({static_cast<int>(f), r0, r1});
         }
-    blk->apply_plan = make_apply_plan(blk->warp_items);
+    blk->product_plan = make_product_plan(blk->warp_items);
     // 5. What the block says of itself: its rows of y, view after view, and its columns of x.
     for (int v = 0; v < num_views(); ++v)
       for (const IndexRange& run : blk->family_rows[static_cast<size_t>(family_of[static_cast<size_t>(v)])])
@@ -949,7 +949,7 @@ class FastModel final : public ForwardModel {
   // The products over the whole problem (blk null) or a block of it.
   //
   // y = P x (on a block's rows, with blk). Each unit of parallel work is a run of warp items in the
-  // order of their rows: its thread blurs the layer rows the run reads, into its own images, just
+  // plan's order (ProductPlan): its thread blurs the layer rows the run reads, into its own images, just
   // before the run's warps read them. Why: the warps' gathers then find the blurred pixels in the
   // core's cache. Blurring every row first and warping after (still done where a kernel goes
   // through filter2D) left 3 to 30 MB of blurred images for the warps to fetch from a shared cache
@@ -959,7 +959,7 @@ class FastModel final : public ForwardModel {
   // bits for any thread count.
   void apply_over(const float* x, float* y, int C, const FastBlock* blk) const {
     if (all_direct_) {
-      apply_in_runs(x, y, C, blk ? blk->apply_plan : apply_plan_, blk ? blk->read : touched_,
+      apply_in_runs(x, y, C, blk ? blk->product_plan : product_plan_, blk ? blk->read : touched_,
                     (blk ? blk->kept_rows_total : rows()) > 32768);
       return;
     }
@@ -995,7 +995,7 @@ class FastModel final : public ForwardModel {
     }
   }
 
-  void apply_in_runs(const float* x, float* y, int C, const ApplyPlan& plan, const std::vector<std::vector<RowSpan>>& spans,
+  void apply_in_runs(const float* x, float* y, int C, const ProductPlan& plan, const std::vector<std::vector<RowSpan>>& spans,
                      bool parallel) const {
     const std::int64_t L = num_layers();
     const size_t G = group_views_.size(), n = plan.items.size();
@@ -1187,7 +1187,8 @@ class FastModel final : public ForwardModel {
     Scratch& sc = lease.get();
     prepare_adjoint(sc);
     // Splat targets: a layer and a range of focus groups, at least as many targets as threads. Each
-    // image (group, layer) is written by one thread, its views in family order, whatever the split.
+    // image (group, layer) is written by one thread, in the plan's order (bands of rows, then
+    // families, then rows; a row's views in family order), whatever the split.
     const bool parallel = (blk ? blk->kept_rows_total : rows()) > 32768;
     const std::int64_t threads = parallel ? omp_get_max_threads() : 1;
     const std::int64_t chunks = std::clamp<std::int64_t>((threads + L - 1) / L, 1, G);
@@ -1196,7 +1197,7 @@ class FastModel final : public ForwardModel {
       adjoint_in_runs(y, x, C, blk, sc, parallel);
       return;
     }
-    const ApplyPlan& plan = blk ? blk->apply_plan : apply_plan_;
+    const ProductPlan& plan = blk ? blk->product_plan : product_plan_;
     const std::vector<WorkItem>& out_items = blk ? blk->out_items : adjoint_items_;
     const std::int64_t items = static_cast<std::int64_t>(out_items.size());
 #pragma omp parallel if (parallel)
@@ -1281,7 +1282,7 @@ class FastModel final : public ForwardModel {
   // order is the plan's, as in the two-pass path, so both give the same bits.
   void adjoint_in_runs(const float* y, float* x, int C, const FastBlock* blk, Scratch& sc, bool parallel) const {
     const std::int64_t L = num_layers(), G = static_cast<std::int64_t>(group_views_.size());
-    const ApplyPlan& plan = blk ? blk->apply_plan : apply_plan_;
+    const ProductPlan& plan = blk ? blk->product_plan : product_plan_;
     const size_t n = plan.items.size();
 #pragma omp parallel for schedule(dynamic) if (parallel)
     for (std::int64_t j = 0; j < L; ++j) {
@@ -1351,9 +1352,10 @@ class FastModel final : public ForwardModel {
     int family;
     std::int64_t r0, r1;
   };
-  // The apply's warp items in the order of their first row, and the layer rows each one reads:
-  // what apply_over needs to blur the rows a run of items reads just before they read them.
-  struct ApplyPlan {
+  // The warp items in the products' order (bands of kWarpBlock rows, then families, then rows) and
+  // the layer rows each one reads: what apply_over needs to blur the rows a run of items reads just
+  // before they read them, and adjoint_in_runs to know when a row has had all its splats.
+  struct ProductPlan {
     std::vector<WarpItem> items;
     std::vector<int> first_row, last_row;  // [item * L + layer]; first > last: the item reads none
   };
@@ -1373,7 +1375,7 @@ class FastModel final : public ForwardModel {
     std::vector<std::vector<RowSpan>> group_out;  // [group * L + layer][layer row]: within `out`, where the group's correlation reaches
     std::vector<WorkItem> blur_items, out_items;
     std::vector<WarpItem> warp_items;
-    ApplyPlan apply_plan;
+    ProductPlan product_plan;
     std::int64_t kept_rows_total = 0;  // rows of y in the block
     const FastModel* owner = nullptr;   // the model whose taps and spans these are
   };
@@ -1597,13 +1599,13 @@ class FastModel final : public ForwardModel {
     warp_items_.clear();
     for (size_t f = 0; f < families_.size(); ++f)
       for (std::int64_t r0 = 0; r0 < R; r0 += kWarpBlock) warp_items_.push_back({static_cast<int>(f), r0, std::min(R, r0 + kWarpBlock)});
-    apply_plan_ = make_apply_plan(warp_items_);
+    product_plan_ = make_product_plan(warp_items_);
     all_direct_ = std::all_of(kernels_.begin(), kernels_.end(), [](const FastKernel& k) { return k.direct; });
   }
 
-  ApplyPlan make_apply_plan(const std::vector<WarpItem>& items) const {
+  ProductPlan make_product_plan(const std::vector<WarpItem>& items) const {
     const std::int64_t L = num_layers(), R = rows_per_view();
-    ApplyPlan plan;
+    ProductPlan plan;
     plan.items = items;
     // Bands of kWarpBlock rows (the items never cross one), then families, then rows: an order that
     // does not depend on how a block's runs are cut, so that a pixel of a block's splat images adds
@@ -1960,7 +1962,7 @@ class FastModel final : public ForwardModel {
   std::vector<std::vector<RowSpan>> adjoint_out_;  // [group * L + layer][layer row]: where P^T can be non-zero
   std::vector<WorkItem> apply_items_, adjoint_items_;
   std::vector<WarpItem> warp_items_;  // the full apply's: every family, in blocks of kWarpBlock rows
-  ApplyPlan apply_plan_;     // the full apply's (make_apply_plan)
+  ProductPlan product_plan_;  // the full products' (make_product_plan)
   bool all_direct_ = true;   // every kernel is summed directly (none goes through filter2D)
   mutable std::mutex pool_mutex_;
   mutable std::vector<std::unique_ptr<Scratch>> pool_;
