@@ -953,8 +953,8 @@ class FastModel final : public ForwardModel {
   // before the run's warps read them. Why: the warps' gathers then find the blurred pixels in the
   // core's cache. Blurring every row first and warping after (still done where a kernel goes
   // through filter2D) left 3 to 30 MB of blurred images for the warps to fetch from a shared cache
-  // and memory, whose latency on this project's hosts is 150 ns at 16 MB against 18 ns at 2 MB
-  // (`fro bench`'s host probe). The rows at the edges of the runs are blurred twice, by the two
+  // and memory: on this project's hosts a dependent load takes 150 ns through 16 MiB (`fro bench`'s
+  // host probe) against 18 ns through 2 MiB (docs/PERFORMANCE.md, "Session 14"). The rows at the edges of the runs are blurred twice, by the two
   // runs; each blurred value is the same correlation whichever thread computes it, so y keeps its
   // bits for any thread count.
   void apply_over(const float* x, float* y, int C, const FastBlock* blk) const {
