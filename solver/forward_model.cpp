@@ -1585,10 +1585,12 @@ class FastModel final : public ForwardModel {
       }
     }
     // Work lists. Whole-layer filter2D items first, so the dynamic schedule spreads the rows after them.
+    // The blur's own items only where the apply blurs before it warps (a filter2D kernel).
+    all_direct_ = std::all_of(kernels_.begin(), kernels_.end(), [](const FastKernel& k) { return k.direct; });
     apply_items_.clear();
-    for (size_t t = 0; t < G * L; ++t)
+    for (size_t t = 0; t < G * L && !all_direct_; ++t)
       if (!kernels_[t].direct) apply_items_.push_back({static_cast<int>(t), -1});
-    for (size_t t = 0; t < G * L; ++t) {
+    for (size_t t = 0; t < G * L && !all_direct_; ++t) {
       if (!kernels_[t].direct) continue;
       for (int r = 0; r < layers_[t % L].height; ++r)
         if (touched_[t][static_cast<size_t>(r)].lo <= touched_[t][static_cast<size_t>(r)].hi) apply_items_.push_back({static_cast<int>(t), r});
@@ -1600,7 +1602,6 @@ class FastModel final : public ForwardModel {
     for (size_t f = 0; f < families_.size(); ++f)
       for (std::int64_t r0 = 0; r0 < R; r0 += kWarpBlock) warp_items_.push_back({static_cast<int>(f), r0, std::min(R, r0 + kWarpBlock)});
     product_plan_ = make_product_plan(warp_items_);
-    all_direct_ = std::all_of(kernels_.begin(), kernels_.end(), [](const FastKernel& k) { return k.direct; });
   }
 
   ProductPlan make_product_plan(const std::vector<WarpItem>& items) const {
