@@ -9,6 +9,7 @@
 #include <cstring>
 #include <numeric>
 
+#include <omp.h>
 #include <opencv2/imgproc.hpp>
 
 #include "solver/ray_geometry.h"
@@ -22,13 +23,15 @@ bool same_chief_ray(const View& a, const View& b) { return a.pupil == b.pupil &&
 
 // images[1 + c] = the plane's channel c as the targets take it, times alpha (images[0]; the image
 // sizes and types as given): the mean for one channel of a colour plane, the grey channel repeated
-// for three channels of a grey plane. One pass over the rows, in parallel. Why: split, mean and a
-// mul per channel were five passes and four new images per changed plane and frame, 1.2 ms of a
-// realtime frame's 6.7 ms of targets (docs/PERFORMANCE.md, session 10).
-void premultiplied_channels(const cv::Mat& color, int channels, std::vector<cv::Mat>& images) {
+// for three channels of a grey plane. One pass over the rows, in parallel; only the rows flagged in
+// `rows` when it is given. Why: split, mean and a mul per channel were five passes and four new
+// images per changed plane and frame, 1.2 ms of a realtime frame's 6.7 ms of targets
+// (docs/PERFORMANCE.md, session 10).
+void premultiplied_channels(const cv::Mat& color, int channels, std::vector<cv::Mat>& images, const std::vector<char>* rows) {
   const int in = color.channels();
 #pragma omp parallel for schedule(static) if (color.total() > 65536)
   for (int r = 0; r < color.rows; ++r) {
+    if (rows && !(*rows)[static_cast<size_t>(r)]) continue;
     const float* a = images[0].ptr<float>(r);
     const float* px = color.ptr<float>(r);
     float* out[3] = {images[1].ptr<float>(r), channels > 1 ? images[2].ptr<float>(r) : nullptr, channels > 2 ? images[3].ptr<float>(r) : nullptr};
@@ -44,25 +47,45 @@ void premultiplied_channels(const cv::Mat& color, int channels, std::vector<cv::
 bool all_transparent(const ScenePlane& p) { return !p.alpha.empty() && cv::countNonZero(p.alpha > 0) == 0; }
 
 // Sets mask(r, c) to 1 where `now` differs from `before` in any channel (mask: CV_8UC1, the
-// image's size, or'ed into), counting the pixels it newly set, and whether any value of `now` is
-// positive (`any_positive`, optional); returns false when a value of `now` lies outside [0, 1] or
-// is not finite (what an incremental frame needs of validate(): its structure was validated before).
-bool mark_changes(const cv::Mat& now, const cv::Mat& before, cv::Mat& mask, std::int64_t* count, bool* any_positive) {
+// image's size, or'ed into), counting the pixels it newly set; sets row_changed[r] (or'ed into) where
+// the row's bytes differ at all; and says whether any value of `now` is positive (`any_positive`,
+// optional). Returns false when a value of `now` lies outside [0, 1] or is not finite (what an
+// incremental frame needs of validate(): its structure was validated before). In blocks of rows on
+// the threads: the range's min and max and the integer count do not depend on the split.
+bool mark_changes(const cv::Mat& now, const cv::Mat& before, cv::Mat& mask, std::vector<char>& row_changed, std::int64_t* count,
+                  bool* any_positive) {
   const int ch = now.channels(), n = now.cols * ch;
-  const ValueRange range = value_range(now);
-  if (any_positive) *any_positive = range.hi > 0.f;
-  for (int r = 0; r < now.rows; ++r) {
-    const float* a = now.ptr<float>(r);
-    const float* b = before.ptr<float>(r);
-    if (std::memcmp(a, b, static_cast<size_t>(n) * sizeof(float)) == 0) continue;  // a row without changes
-    std::uint8_t* m = mask.ptr<std::uint8_t>(r);
-    for (int c = 0; c < now.cols; ++c) {
-      bool d = false;
-      for (int k = 0; k < ch; ++k) d |= a[c * ch + k] != b[c * ch + k];
-      if (d && !m[c]) m[c] = 1, ++*count;
+  constexpr int kBlockRows = 16;
+  const int blocks = (now.rows + kBlockRows - 1) / kBlockRows;
+  std::vector<ValueRange> ranges(static_cast<size_t>(blocks));
+  std::int64_t newly_set = 0;
+#pragma omp parallel for schedule(static) reduction(+ : newly_set) if (now.total() > 65536)
+  for (int b = 0; b < blocks; ++b) {
+    const int r0 = b * kBlockRows, r1 = std::min(now.rows, r0 + kBlockRows);
+    ranges[static_cast<size_t>(b)] = value_range(now.rowRange(r0, r1));
+    for (int r = r0; r < r1; ++r) {
+      const float* a = now.ptr<float>(r);
+      const float* p = before.ptr<float>(r);
+      if (std::memcmp(a, p, static_cast<size_t>(n) * sizeof(float)) == 0) continue;  // a row without changes
+      row_changed[static_cast<size_t>(r)] = 1;
+      std::uint8_t* m = mask.ptr<std::uint8_t>(r);
+      for (int c = 0; c < now.cols; ++c) {
+        bool d = false;
+        for (int k = 0; k < ch; ++k) d |= a[c * ch + k] != p[c * ch + k];
+        if (d && !m[c]) m[c] = 1, ++newly_set;
+      }
     }
   }
-  return range.finite && range.lo >= 0.f && range.hi <= 1.f;
+  *count += newly_set;
+  bool finite = true;
+  float lo = 0.f, hi = 0.f;
+  for (size_t b = 0; b < ranges.size(); ++b) {
+    finite = finite && ranges[b].finite;
+    lo = b == 0 ? ranges[b].lo : std::min(lo, ranges[b].lo);
+    hi = b == 0 ? ranges[b].hi : std::max(hi, ranges[b].hi);
+  }
+  if (any_positive) *any_positive = hi > 0.f;
+  return finite && lo >= 0.f && hi <= 1.f;
 }
 
 // Front-to-back compositing, one step: a plane adds its premultiplied colour times what the planes
@@ -105,6 +128,8 @@ Status validate(const FastTargetGeometry& g) {
     return InvalidArgument("fast targets: default_fov_deg must lie in (0, 180), got " + std::to_string(fov.first) + " x " +
                            std::to_string(fov.second));
   if (g.tile_size < 1 || g.tile_size > 4096) return InvalidArgument("fast targets: tile_size must lie in [1, 4096], got " + std::to_string(g.tile_size));
+  if (g.min_rows_per_model < 1 || g.min_rows_per_model > (std::int64_t{1} << 30))
+    return InvalidArgument("fast targets: min_rows_per_model must lie in [1, 2^30], got " + std::to_string(g.min_rows_per_model));
   for (size_t i = 0; i < g.pixels.size(); ++i) {
     if (g.pixels[i] < 0 || g.pixels[i] >= g.retina.pixel_count())
       return InvalidArgument("fast targets: pixels[" + std::to_string(i) + "] = " + std::to_string(g.pixels[i]) + " lies outside the " +
@@ -119,7 +144,9 @@ std::uint64_t FastTargetRenderer::history_bytes(const Scene& scene, int channels
   std::uint64_t bytes = 0;
   for (const ScenePlane& p : scene.planes)
     bytes += static_cast<std::uint64_t>(rows()) * static_cast<std::uint64_t>(channels + 1) * sizeof(float) + p.color.total() * p.color.elemSize() +
-             p.alpha.total() * p.alpha.elemSize();
+             p.alpha.total() * p.alpha.elemSize() +
+             // its premultiplied channels, and an opaque plane's alpha of ones
+             p.color.total() * static_cast<std::uint64_t>(channels + (p.alpha.empty() ? 1 : 0)) * sizeof(float);
   // A kept three-channel frame also holds its targets interleaved (interleaved_targets()).
   if (channels == 3) bytes += static_cast<std::uint64_t>(rows()) * 3 * sizeof(float);
   return bytes;
@@ -211,13 +238,28 @@ Status FastTargetRenderer::prepare_plane(const ScenePlane& p, PlaneState* st) co
 }
 
 Status FastTargetRenderer::render_plane(const ScenePlane& p, int channels, PlaneState* st,
-                                        const std::vector<std::vector<std::int32_t>>* rows_of_family) const {
+                                        const std::vector<std::vector<std::int32_t>>* rows_of_family,
+                                        const std::vector<char>* rows_changed) const {
   const std::int64_t R = rows_per_view(), rows = this->rows();
-  // The plane's alpha, then its premultiplied channels (continuous, as the model reads them).
-  const cv::Mat alpha = p.alpha.empty() ? cv::Mat(p.color.size(), CV_32FC1, cv::Scalar(1)) : p.alpha;
+  // The plane's alpha, then its premultiplied channels (continuous, as the model reads them). A
+  // stream keeps the premultiplied channels (and an opaque plane's alpha of ones) and recomputes only
+  // the rows whose pixels changed. Why: the whole plane took 0.45-0.7 ms of a realtime frame's
+  // 4.5 ms of incremental targets for the few rows the moving object changes.
+  std::vector<cv::Mat> own;
+  std::vector<cv::Mat>& premultiplied = track_changes_ ? st->premultiplied : own;
+  const bool keep_rows = track_changes_ && rows_changed && st->premultiplied_current &&
+                         premultiplied.size() == static_cast<size_t>(channels) && premultiplied[0].size() == p.color.size();
+  if (!keep_rows) {
+    premultiplied.clear();
+    for (int c = 0; c < channels; ++c) premultiplied.emplace_back(p.color.size(), CV_32FC1);
+  }
+  if (p.alpha.empty() && st->opaque_alpha.size() != p.color.size()) st->opaque_alpha = cv::Mat(p.color.size(), CV_32FC1, cv::Scalar(1));
+  const cv::Mat alpha = p.alpha.empty() ? st->opaque_alpha : p.alpha;
   std::vector<cv::Mat> images{alpha.isContinuous() ? alpha : alpha.clone()};
-  for (int c = 0; c < channels; ++c) images.emplace_back(p.color.size(), CV_32FC1);
-  premultiplied_channels(p.color, channels, images);
+  images.insert(images.end(), premultiplied.begin(), premultiplied.end());  // headers: the same pixels
+  premultiplied_channels(p.color, channels, images, keep_rows ? rows_changed : nullptr);
+  st->premultiplied_current = track_changes_;
+  if (!track_changes_) st->opaque_alpha.release();
   if (st->seen.size() != images.size()) st->seen.assign(images.size(), {});
   for (auto& s : st->seen)
     if (static_cast<std::int64_t>(s.size()) != rows) s.assign(static_cast<size_t>(rows), 0.f);
@@ -233,31 +275,48 @@ Status FastTargetRenderer::render_plane(const ScenePlane& p, int channels, Plane
     for (size_t m = 0; m < images.size(); ++m) model->apply(images[m].ptr<float>(), st->seen[m].data());
     return Status::Ok();
   }
-  // The changed rows only, a model per family (its views share their taps). The families run side
-  // by side: each of these models is small enough to run its own product serially.
+  // The changed rows only, a model per piece of a family's rows (its views share their taps). The
+  // pieces run side by side, each model small enough to run its own product serially. Families are
+  // cut into pieces of about equal rows, two per thread, so that no thread is left with the last
+  // family alone (a moving object changes rows in a few families: three families on two threads
+  // left one of them idle for a third of the loop). Each row's values are the same whichever rows
+  // a model keeps (the header says why), so the cut does not change them.
   const std::int64_t F = static_cast<std::int64_t>(families_.size());
-  std::vector<Status> status(static_cast<size_t>(F));
-#pragma omp parallel for schedule(dynamic)
+  std::int64_t total = 0;
+  for (const auto& rows_f : *rows_of_family) total += static_cast<std::int64_t>(rows_f.size());
+  const std::int64_t threads = omp_get_max_threads();
+  const std::int64_t piece_rows = std::max<std::int64_t>(geometry_.min_rows_per_model, (total + 2 * threads - 1) / (2 * threads));
+  struct Piece {
+    std::int64_t family, begin, end;  // (*rows_of_family)[family][begin, end)
+  };
+  std::vector<Piece> pieces;
   for (std::int64_t f = 0; f < F; ++f) {
-    const std::vector<std::int32_t>& rows_f = (*rows_of_family)[static_cast<size_t>(f)];
-    if (rows_f.empty()) continue;
+    const std::int64_t n = static_cast<std::int64_t>((*rows_of_family)[static_cast<size_t>(f)].size());
+    const std::int64_t k = (n + piece_rows - 1) / piece_rows;
+    for (std::int64_t q = 0; q < k; ++q) pieces.push_back({f, q * n / k, (q + 1) * n / k});
+  }
+  std::vector<Status> status(pieces.size());
+#pragma omp parallel for schedule(dynamic)
+  for (std::int64_t q = 0; q < static_cast<std::int64_t>(pieces.size()); ++q) {
+    const Piece& pc = pieces[static_cast<size_t>(q)];
+    const std::int32_t* rows_f = (*rows_of_family)[static_cast<size_t>(pc.family)].data() + pc.begin;
+    const std::int64_t n = pc.end - pc.begin;
     ModelSetup setup = base;
-    for (int v : families_[static_cast<size_t>(f)]) setup.views.push_back(geometry_.views[static_cast<size_t>(v)]);
-    setup.kept_rows.reserve(rows_f.size());
-    for (std::int32_t r : rows_f) setup.kept_rows.push_back(pixels_[static_cast<size_t>(r)]);
+    for (int v : families_[static_cast<size_t>(pc.family)]) setup.views.push_back(geometry_.views[static_cast<size_t>(v)]);
+    setup.kept_rows.reserve(static_cast<size_t>(n));
+    for (std::int64_t i = 0; i < n; ++i) setup.kept_rows.push_back(pixels_[static_cast<size_t>(rows_f[i])]);
     auto model = make_forward_model(ModelKind::kFast, std::move(setup));
     if (!model.ok()) {
-      status[static_cast<size_t>(f)] = model.status();
+      status[static_cast<size_t>(q)] = model.status();
       continue;
     }
-    const std::int64_t n = static_cast<std::int64_t>(rows_f.size());
     std::vector<float> out(static_cast<size_t>((*model)->rows()));
     for (size_t m = 0; m < images.size(); ++m) {
       (*model)->apply(images[m].ptr<float>(), out.data());
       float* seen = st->seen[m].data();
-      const std::vector<int>& views = families_[static_cast<size_t>(f)];
+      const std::vector<int>& views = families_[static_cast<size_t>(pc.family)];
       for (size_t k = 0; k < views.size(); ++k)
-        for (std::int64_t i = 0; i < n; ++i) seen[views[k] * R + rows_f[static_cast<size_t>(i)]] = out[static_cast<size_t>(static_cast<std::int64_t>(k) * n + i)];
+        for (std::int64_t i = 0; i < n; ++i) seen[views[k] * R + rows_f[i]] = out[static_cast<size_t>(static_cast<std::int64_t>(k) * n + i)];
     }
   }
   for (const Status& s : status) FRO_RETURN_IF_ERROR(s);
@@ -467,7 +526,8 @@ Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int chan
   // First what changed, for every plane, touching nothing: a refused frame leaves the base intact.
   struct Change {
     bool skip = true, toggled = false, now_empty = false;
-    cv::Mat mask;  // CV_8UC1: 1 where the pixel changed
+    cv::Mat mask;                  // CV_8UC1: 1 where the pixel changed
+    std::vector<char> row_changed;  // per plane row: 1 where its bytes changed (its premultiplied row is recomputed)
   };
   std::vector<Change> changes(scene.planes.size());
   for (size_t i = 0; i < scene.planes.size(); ++i) {
@@ -475,10 +535,11 @@ Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int chan
     const PlaneState& st = planes_[i];
     Change& ch = changes[i];
     ch.mask = cv::Mat(p.color.size(), CV_8UC1, cv::Scalar(0));
+    ch.row_changed.assign(static_cast<size_t>(p.color.rows), 0);
     std::int64_t changed_pixels = 0;
     bool any_alpha = !st.has_alpha;
-    bool in_range = mark_changes(p.color, st.color, ch.mask, &changed_pixels, nullptr);
-    if (st.has_alpha) in_range = mark_changes(p.alpha, st.alpha, ch.mask, &changed_pixels, &any_alpha) && in_range;
+    bool in_range = mark_changes(p.color, st.color, ch.mask, ch.row_changed, &changed_pixels, nullptr);
+    if (st.has_alpha) in_range = mark_changes(p.alpha, st.alpha, ch.mask, ch.row_changed, &changed_pixels, &any_alpha) && in_range;
     if (!in_range) {  // validate() names the plane and the values
       const Status v = validate(scene);
       return v.ok() ? InternalError("fast targets: a value outside [0, 1] that validate() accepts") : v;
@@ -520,8 +581,10 @@ Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int chan
     if (st.has_alpha) p.alpha.copyTo(st.alpha);
     if (!now_empty) {
       if (toggled) st.seen.clear();  // rows it did not render since it vanished read nothing of it: zero
-      const Status s = render_plane(p, channels, &st, &rows_of_family);
+      const Status s = render_plane(p, channels, &st, &rows_of_family, &changes[i].row_changed);
       if (!s.ok()) return finish(s);
+    } else {
+      st.premultiplied_current = false;  // its pixels moved on without it
     }
   }
   // The re-rendered tiles' rows of every view, as runs of consecutive rows (a tile's pixels on one

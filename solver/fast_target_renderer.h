@@ -47,6 +47,9 @@ struct FastTargetGeometry {
   optics::ImageSampling retina;
   std::vector<std::int32_t> pixels;  // kept retinal pixels of every view, ascending; empty: all
   int tile_size = 16;                // retinal pixels per tile side
+  // An incremental frame renders a changed plane's rows with a fast model per piece of a family's
+  // rows, pieces of at least this many rows (a model's build costs about 0.07 ms).
+  std::int64_t min_rows_per_model = 1024;
   // What a frame kept for the next may take (each plane's contribution to every row, and its
   // pixels): a scene that needs more (an RGB-D scene of many slices at a large size) is rendered
   // in full every frame, and the report says so.
@@ -122,13 +125,21 @@ class FastTargetRenderer {
     // Per row: what the plane contributes, seen[0] its blurred-and-warped alpha, seen[1 + c] its
     // premultiplied colour channel c.
     std::vector<std::vector<float>> seen;
+    // A stream's premultiplied colour channels (the targets' channel count), and whether they are
+    // those of `color` and `alpha` on every row; an opaque plane's alpha of ones.
+    std::vector<cv::Mat> premultiplied;
+    bool premultiplied_current = false;
+    cv::Mat opaque_alpha;
   };
 
   FastTargetRenderer(FastTargetGeometry geometry, bool track_changes);
   Status prepare_plane(const ScenePlane& p, PlaneState* st) const;
   // Renders plane `st` (pixels of `p`) into st->seen at the rows of `rows_of_family` (per family,
-  // ascending row indices; empty vectors skip the family), or every row when null.
-  Status render_plane(const ScenePlane& p, int channels, PlaneState* st, const std::vector<std::vector<std::int32_t>>* rows_of_family) const;
+  // ascending row indices; empty vectors skip the family), or every row when null. `rows_changed`
+  // (per plane row, with rows_of_family): the rows whose pixels differ from the previous frame's,
+  // the only ones whose kept premultiplied channels are recomputed.
+  Status render_plane(const ScenePlane& p, int channels, PlaneState* st, const std::vector<std::vector<std::int32_t>>* rows_of_family,
+                      const std::vector<char>* rows_changed = nullptr) const;
   struct RowRun {
     std::int64_t begin = 0, end = 0;  // rows v * R + r, end exclusive
   };

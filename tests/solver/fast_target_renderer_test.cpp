@@ -251,6 +251,11 @@ TEST(FastTargetRenderer, RefusesBadInputAndKeepsItsFrame) {
   FastTargetGeometry tiny_tiles = g;
   tiny_tiles.tile_size = 0;
   EXPECT_FALSE(FastTargetRenderer::create(tiny_tiles).ok());
+  FastTargetGeometry no_rows_per_model = g;
+  no_rows_per_model.min_rows_per_model = 0;
+  bad = FastTargetRenderer::create(no_rows_per_model);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("min_rows_per_model"), std::string::npos) << bad.status().message();
 
   auto r = make_renderer(g);
   ASSERT_TRUE(r);
@@ -281,7 +286,7 @@ TEST(FastTargetRenderer, RefusesBadInputAndKeepsItsFrame) {
   EXPECT_EQ(rep->tiles_rendered, 0);
 }
 
-TEST(FastTargetRenderer, HistoryBytesCountTheInterleavedCopyOfAThreeChannelFrame) {
+TEST(FastTargetRenderer, HistoryBytesCountTheInterleavedCopyAndThePremultipliedChannels) {
   FastTargetGeometry g = geometry(false);
   auto frames = baseline::moving_object_sequence(small_scene_geometry(false), 1.0, 0.4, 0.10, 1.0, 2);
   ASSERT_TRUE(frames.ok());
@@ -290,8 +295,11 @@ TEST(FastTargetRenderer, HistoryBytesCountTheInterleavedCopyOfAThreeChannelFrame
   const Scene& s = frames->front();
   const std::uint64_t rows = static_cast<std::uint64_t>(r->rows()), planes = s.planes.size();
   ASSERT_GT(rows, 0u);
-  // Per plane, two more seen channels (4 bytes a row each); once, the interleaved copy (12 bytes a row).
-  EXPECT_EQ(r->history_bytes(s, 3) - r->history_bytes(s, 1), planes * rows * 8 + rows * 12);
+  std::uint64_t pixels = 0;
+  for (const ScenePlane& p : s.planes) pixels += p.color.total();
+  // Per plane, two more seen channels (4 bytes a row each) and two more premultiplied channels (4
+  // bytes a pixel each); once, the interleaved copy (12 bytes a row).
+  EXPECT_EQ(r->history_bytes(s, 3) - r->history_bytes(s, 1), planes * rows * 8 + pixels * 8 + rows * 12);
 }
 
 TEST(FastTargetRenderer, AFrameTooLargeToKeepRendersInFullEveryTime) {
@@ -332,6 +340,26 @@ TEST(ParallelStreamingTargets, OneAndTwoThreadsGiveTheSameBits) {
     EXPECT_TRUE(same_bits(by_threads[0][f], by_threads[1][f])) << "frame " << f;
     EXPECT_TRUE(same_bits(by_threads[1][f], full_render((*frames)[f], g, 3))) << "frame " << f;
   }
+}
+
+// A changed plane's rows go to models per piece of a family's rows, two pieces per thread: with
+// pieces of a few rows, every frame still equals a full render, on one thread and on two.
+TEST(ParallelStreamingTargets, FamiliesCutIntoPiecesGiveTheSameBits) {
+  for (int threads : {1, 2}) {
+    omp_set_num_threads(threads);
+    FastTargetGeometry g = geometry(true);
+    g.min_rows_per_model = 16;
+    auto frames = baseline::moving_object_sequence(small_scene_geometry(false), 1.0, 0.4, 0.10, 1.0, 4);
+    ASSERT_TRUE(frames.ok());
+    auto r = make_renderer(g);
+    ASSERT_TRUE(r);
+    for (size_t f = 0; f < frames->size(); ++f) {
+      auto rep = r->render((*frames)[f], 3);
+      ASSERT_TRUE(rep.ok()) << rep.status().message();
+      EXPECT_TRUE(same_bits(r->targets(), full_render((*frames)[f], g, 3))) << "frame " << f << ", threads " << threads;
+    }
+  }
+  omp_set_num_threads(omp_get_num_procs());
 }
 
 TEST(FastTargetRenderer, ReportsAsJson) {
