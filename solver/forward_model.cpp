@@ -919,7 +919,12 @@ class FastModel final : public ForwardModel {
       for (const IndexRange& run : blk->family_rows[static_cast<size_t>(family_of[static_cast<size_t>(v)])])
         blk->rows.push_back({view_offset(v) + run.begin, view_offset(v) + run.end});
     blk->kept_rows_total = blk->row_count();
-    for (std::int64_t j = 0; j < L; ++j)
+    blk->column_runs.resize(static_cast<size_t>(L));
+    blk->column_runs_from.resize(static_cast<size_t>(L));
+    for (std::int64_t j = 0; j < L; ++j) {
+      std::vector<RowSpan>& runs = blk->column_runs[static_cast<size_t>(j)];
+      std::vector<std::int32_t>& from = blk->column_runs_from[static_cast<size_t>(j)];
+      from.assign(static_cast<size_t>(layers_[j].height) + 1, 0);
       for (int row = 0; row < layers_[j].height; ++row) {
         const std::uint8_t *m = columns[j].ptr<std::uint8_t>(row), *end = m + layers_[j].width;
         const std::int64_t base = layer_offset(static_cast<int>(j)) + static_cast<std::int64_t>(row) * layers_[j].width;
@@ -929,9 +934,12 @@ class FastModel final : public ForwardModel {
           const std::int64_t lo = base + (a - m), hi = base + (b - m);
           if (!blk->columns.empty() && blk->columns.back().end == lo) blk->columns.back().end = hi;
           else blk->columns.push_back({lo, hi});
+          runs.push_back({static_cast<int>(a - m), static_cast<int>(b - m) - 1});
           a = std::find(b, end, std::uint8_t{1});
         }
+        from[static_cast<size_t>(row) + 1] = static_cast<std::int32_t>(runs.size());
       }
+    }
     return std::unique_ptr<ProblemBlock>(std::move(blk));
   }
   void apply_block(const ProblemBlock& block, const float* x, float* y, int C) const override {
@@ -1246,16 +1254,24 @@ class FastModel final : public ForwardModel {
     const std::int64_t row_len = static_cast<std::int64_t>(lg.width) * C;
     float* xr = x + layer_offset(static_cast<int>(j)) * C + static_cast<std::int64_t>(row) * row_len;
     if (blk) {
-      // Where a group's output and the full product's differ, that group adds exactly 0 (only
-      // the block's rows splat within its reach of a block column), so the columns get the full
-      // product's bits.
-      const RowSpan span = blk->out[j][static_cast<size_t>(row)];
-      if (span.lo > span.hi) return;
-      std::fill(xr + static_cast<std::int64_t>(span.lo) * C, xr + static_cast<std::int64_t>(span.hi + 1) * C, 0.f);
+      // Only the block's columns (x elsewhere is left undefined): the group's output span cut to
+      // each of the row's runs of block columns. Why: the output spans are what the reads reach,
+      // about a quarter more pixels than the block's columns. Where a group's output and the full
+      // product's differ, that group adds exactly 0 (only the block's rows splat within its reach
+      // of a block column), and each pixel sums its taps in the same order whatever span holds it
+      // (correlate_span), so the columns get the full product's bits.
+      const std::int32_t r0 = blk->column_runs_from[j][static_cast<size_t>(row)], r1 = blk->column_runs_from[j][static_cast<size_t>(row) + 1];
+      const RowSpan* runs = blk->column_runs[j].data();
+      for (std::int32_t k = r0; k < r1; ++k)
+        std::fill(xr + static_cast<std::int64_t>(runs[k].lo) * C, xr + static_cast<std::int64_t>(runs[k].hi + 1) * C, 0.f);
       for (std::int64_t g = 0; g < G; ++g) {
         const size_t t = static_cast<size_t>(g * L) + j;
         const RowSpan gs = blk->group_out[t][static_cast<size_t>(row)];
-        if (gs.lo <= gs.hi) correlate_span(sc.acc[t].data(), lg, kernels_[t].flipped, row, gs, xr, true, C);
+        if (gs.lo > gs.hi) continue;
+        for (std::int32_t k = r0; k < r1; ++k) {
+          const RowSpan cut{std::max(gs.lo, runs[k].lo), std::min(gs.hi, runs[k].hi)};
+          if (cut.lo <= cut.hi) correlate_span(sc.acc[t].data(), lg, kernels_[t].flipped, row, cut, xr, true, C);
+        }
       }
       return;
     }
@@ -1373,6 +1389,10 @@ class FastModel final : public ForwardModel {
     // block): what other rows left in the images elsewhere never reaches the block's columns.
     std::vector<std::vector<RowSpan>> cleared, out;
     std::vector<std::vector<RowSpan>> group_out;  // [group * L + layer][layer row]: within `out`, where the group's correlation reaches
+    // [layer]: the block's columns as runs of one layer row, row by row: row r's are
+    // column_runs[column_runs_from[r], column_runs_from[r + 1]). The adjoint correlates only these.
+    std::vector<std::vector<RowSpan>> column_runs;
+    std::vector<std::vector<std::int32_t>> column_runs_from;
     std::vector<WorkItem> blur_items, out_items;
     std::vector<WarpItem> warp_items;
     ProductPlan product_plan;
