@@ -1638,17 +1638,21 @@ class FastModel final : public ForwardModel {
     const size_t n = plan.items.size();
     plan.first_row.assign(n * static_cast<size_t>(L), 0);
     plan.last_row.assign(n * static_cast<size_t>(L), -1);
+    // A tap's top row is its index / width, which grows with the index: the item's lowest and
+    // highest indices give its first and last rows (the bilinear neighbour is the next row). Why
+    // not a division per row: a stream's block makes its plan every frame, and that took 0.25 ms.
     for (size_t i = 0; i < n; ++i)
       for (std::int64_t j = 0; j < L; ++j) {
         const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
         const std::int32_t* idx = tap_index_.data() + (static_cast<std::int64_t>(plan.items[i].family) * L + j) * R;
-        int lo = lg.height, hi = -1;
+        std::int32_t lo = lg.zero_index, hi = -1;  // the zero pixel's index is past every real one
         for (std::int64_t r = plan.items[i].r0; r < plan.items[i].r1; ++r) {
-          if (idx[r] == lg.zero_index) continue;
-          const int row = idx[r] / lg.width;  // the tap's top row; the bilinear neighbour is the next one
-          lo = std::min(lo, row), hi = std::max(hi, row + (lg.step_y ? 1 : 0));
+          const std::int32_t at = idx[r];
+          lo = std::min(lo, at);
+          hi = std::max(hi, at == lg.zero_index ? -1 : at);
         }
-        plan.first_row[i * L + j] = lo, plan.last_row[i * L + j] = hi;
+        if (hi >= 0) plan.first_row[i * L + j] = lo / lg.width, plan.last_row[i * L + j] = hi / lg.width + (lg.step_y ? 1 : 0);
+        else plan.first_row[i * L + j] = lg.height, plan.last_row[i * L + j] = -1;
       }
     return plan;
   }
