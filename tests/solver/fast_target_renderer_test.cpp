@@ -320,46 +320,30 @@ TEST(FastTargetRenderer, AFrameTooLargeToKeepRendersInFullEveryTime) {
 }
 
 // The "Parallel" prefix puts it in the threads-labelled ctest entry (tests/solver/CMakeLists.txt):
-// the families' models run side by side and the compositing splits its runs over the threads.
+// the pieces of the families' rows go to models side by side and the compositing splits its runs
+// over the threads. With the default pieces and with pieces of a few rows (many models per family).
 TEST(ParallelStreamingTargets, OneAndTwoThreadsGiveTheSameBits) {
-  const FastTargetGeometry g = geometry(true);
   auto frames = baseline::moving_object_sequence(small_scene_geometry(false), 1.0, 0.4, 0.10, 1.0, 4);
   ASSERT_TRUE(frames.ok());
-  std::vector<std::vector<float>> by_threads[2];
-  for (int threads : {1, 2}) {
-    omp_set_num_threads(threads);
-    auto r = make_renderer(g);
-    ASSERT_TRUE(r);
-    for (const Scene& s : *frames) {
-      ASSERT_TRUE(r->render(s, 3).ok());
-      by_threads[threads - 1].push_back(r->targets());
-    }
-  }
-  omp_set_num_threads(omp_get_num_procs());
-  for (size_t f = 0; f < frames->size(); ++f) {
-    EXPECT_TRUE(same_bits(by_threads[0][f], by_threads[1][f])) << "frame " << f;
-    EXPECT_TRUE(same_bits(by_threads[1][f], full_render((*frames)[f], g, 3))) << "frame " << f;
-  }
-}
-
-// A changed plane's rows go to models per piece of a family's rows, two pieces per thread: with
-// pieces of a few rows, every frame still equals a full render, on one thread and on two.
-TEST(ParallelStreamingTargets, FamiliesCutIntoPiecesGiveTheSameBits) {
-  for (int threads : {1, 2}) {
-    omp_set_num_threads(threads);
+  for (std::int64_t min_rows : {FastTargetGeometry{}.min_rows_per_model, std::int64_t{16}}) {
     FastTargetGeometry g = geometry(true);
-    g.min_rows_per_model = 16;
-    auto frames = baseline::moving_object_sequence(small_scene_geometry(false), 1.0, 0.4, 0.10, 1.0, 4);
-    ASSERT_TRUE(frames.ok());
-    auto r = make_renderer(g);
-    ASSERT_TRUE(r);
+    g.min_rows_per_model = min_rows;
+    std::vector<std::vector<float>> by_threads[2];
+    for (int threads : {1, 2}) {
+      omp_set_num_threads(threads);
+      auto r = make_renderer(g);
+      ASSERT_TRUE(r);
+      for (const Scene& s : *frames) {
+        ASSERT_TRUE(r->render(s, 3).ok());
+        by_threads[threads - 1].push_back(r->targets());
+      }
+    }
+    omp_set_num_threads(omp_get_num_procs());
     for (size_t f = 0; f < frames->size(); ++f) {
-      auto rep = r->render((*frames)[f], 3);
-      ASSERT_TRUE(rep.ok()) << rep.status().message();
-      EXPECT_TRUE(same_bits(r->targets(), full_render((*frames)[f], g, 3))) << "frame " << f << ", threads " << threads;
+      EXPECT_TRUE(same_bits(by_threads[0][f], by_threads[1][f])) << "frame " << f << ", min_rows_per_model " << min_rows;
+      EXPECT_TRUE(same_bits(by_threads[1][f], full_render((*frames)[f], g, 3))) << "frame " << f << ", min_rows_per_model " << min_rows;
     }
   }
-  omp_set_num_threads(omp_get_num_procs());
 }
 
 TEST(FastTargetRenderer, ReportsAsJson) {
