@@ -858,31 +858,19 @@ class FastModel final : public ForwardModel {
             if (fam[row].lo <= fam[row].hi) widen(sp[row], fam[row].lo, fam[row].hi);
         }
       }
-    // 4. The splat images' cleared region (the reads of every group) and the correlation's output
-    // (grown by the reach), per layer.
+    // 4. The splat images' cleared region (the reads of every group), per layer, and where each
+    // group's correlation reaches.
     blk->cleared.resize(static_cast<size_t>(L));
-    blk->out.resize(static_cast<size_t>(L));
     blk->group_out.resize(G * L);
     for (std::int64_t j = 0; j < L; ++j) {
       const LayerGeometry& lg = layers_[j];
-      std::vector<RowSpan> reads(static_cast<size_t>(lg.height));
+      std::vector<RowSpan>& reads = blk->cleared[static_cast<size_t>(j)];
+      reads.assign(static_cast<size_t>(lg.height), RowSpan{});
       for (size_t g = 0; g < G; ++g)
         for (int row = 0; row < lg.height; ++row) {
           const RowSpan s = blk->read[g * L + j][static_cast<size_t>(row)];
           if (s.lo <= s.hi) widen(reads[static_cast<size_t>(row)], s.lo, s.hi);
         }
-      auto grown = [&](int by) {
-        std::vector<RowSpan> out(static_cast<size_t>(lg.height));
-        for (int row = 0; row < lg.height; ++row) {
-          const RowSpan s = reads[static_cast<size_t>(row)];
-          if (s.lo > s.hi) continue;
-          for (int rr = std::max(0, row - by); rr <= std::min(lg.height - 1, row + by); ++rr)
-            widen(out[static_cast<size_t>(rr)], std::max(0, s.lo - by), std::min(lg.width - 1, s.hi + by));
-        }
-        return out;
-      };
-      blk->out[j] = grown(reach[j]);
-      blk->cleared[j] = grown(0);
       // Each group's own output: where its flipped kernel reaches its reads (as adjoint_out_ for the
       // full product), so a focus with a small kernel does not correlate the whole union.
       for (size_t g = 0; g < G; ++g) {
@@ -898,9 +886,6 @@ class FastModel final : public ForwardModel {
             if (rs.lo <= rs.hi && lo <= hi) widen(go[static_cast<size_t>(row)], lo, hi);
           }
       }
-      for (int row = 0; row < lg.height; ++row)
-        if (blk->out[j][static_cast<size_t>(row)].lo <= blk->out[j][static_cast<size_t>(row)].hi)
-          blk->out_items.push_back({static_cast<int>(j), row});
     }
     // The blur's own items: only the apply of a model with a filter2D kernel blurs before it warps.
     for (size_t t = 0; t < G * L && !all_direct_; ++t)
@@ -938,6 +923,8 @@ class FastModel final : public ForwardModel {
           a = std::find(b, end, std::uint8_t{1});
         }
         from[static_cast<size_t>(row) + 1] = static_cast<std::int32_t>(runs.size());
+        // The correlation's items: the layer rows that hold block columns.
+        if (from[static_cast<size_t>(row) + 1] > from[static_cast<size_t>(row)]) blk->out_items.push_back({static_cast<int>(j), row});
       }
     }
     return std::unique_ptr<ProblemBlock>(std::move(blk));
@@ -1383,14 +1370,14 @@ class FastModel final : public ForwardModel {
     std::vector<std::vector<IndexRange>> family_rows;  // [family]: runs of rows r < R, for every view of it
     std::vector<std::vector<RowSpan>> read;            // [group * L + layer][layer row]: what the warps read
     // [layer][layer row]: the splat images cleared before the splat (the reads of every group: where
-    // the block's rows splat), and the correlation's output (those grown by the kernels' reach:
-    // every column of the block). A block column's correlation reads only pixels that the block's
-    // rows alone splat (a row that splats within the reach of a column sees it, so it is in the
-    // block): what other rows left in the images elsewhere never reaches the block's columns.
-    std::vector<std::vector<RowSpan>> cleared, out;
-    std::vector<std::vector<RowSpan>> group_out;  // [group * L + layer][layer row]: within `out`, where the group's correlation reaches
+    // the block's rows splat). A block column's correlation reads only pixels that the block's rows
+    // alone splat (a row that splats within the reach of a column sees it, so it is in the block):
+    // what other rows left in the images elsewhere never reaches the block's columns.
+    std::vector<std::vector<RowSpan>> cleared;
+    std::vector<std::vector<RowSpan>> group_out;  // [group * L + layer][layer row]: where the group's correlation reaches its reads
     // [layer]: the block's columns as runs of one layer row, row by row: row r's are
-    // column_runs[column_runs_from[r], column_runs_from[r + 1]). The adjoint correlates only these.
+    // column_runs[column_runs_from[r], column_runs_from[r + 1]). The adjoint correlates only these,
+    // each cut to the group's output span, and out_items are the rows that hold some.
     std::vector<std::vector<RowSpan>> column_runs;
     std::vector<std::vector<std::int32_t>> column_runs_from;
     std::vector<WorkItem> blur_items, out_items;

@@ -185,7 +185,10 @@ TEST(ProblemBlockTest, TheExactModelMakesNoBlock) {
 }
 
 // "Parallel" prefix: the solver_threads ctest entry (label "threads", the TSan stage) runs Parallel*.
-TEST(ParallelProblemBlockTest, TheSameBitsForOneAndTwoThreads) {
+// Up to two threads (the layers) a block's adjoint correlates each layer's rows as their splats end;
+// with three and four it splats everything first and then correlates the rows that hold block
+// columns (FastBlock::out_items). Every count gives the same bits.
+TEST(ParallelProblemBlockTest, TheSameBitsForEveryThreadCount) {
   // 240 x 120 retina, 9 views: a block above the 32768 rows of the parallel paths.
   auto made = make_forward_model(ModelKind::kFast, block_setup(240, 120, 140, 70, false));
   ASSERT_TRUE(made.ok());
@@ -204,12 +207,15 @@ TEST(ParallelProblemBlockTest, TheSameBitsForOneAndTwoThreads) {
     P.apply_block(**b, x.data(), px->data(), 3);
     P.adjoint_block(**b, y.data(), pty->data(), 3);
   };
-  std::vector<float> a1, t1, a2, t2;
+  std::vector<float> a1, t1;
   run(1, &a1, &t1);
-  run(2, &a2, &t2);
+  for (int threads : {2, 3, 4}) {
+    std::vector<float> a, t;
+    run(threads, &a, &t);
+    EXPECT_EQ(a, a1) << threads << " threads";
+    EXPECT_EQ(t, t1) << threads << " threads";
+  }
   omp_set_num_threads(omp_get_num_procs());
-  EXPECT_EQ(a1, a2);
-  EXPECT_EQ(t1, t2);
   expect_block_facts(P, changed, 3);
 }
 
