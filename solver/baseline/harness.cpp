@@ -29,6 +29,22 @@ WeightModel weight_model_of(WeightKind k) {
   return WeightModel::kStep;
 }
 
+bool same_bits(const std::vector<cv::Mat>& a, const std::vector<cv::Mat>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (a[i].size() != b[i].size() || a[i].type() != b[i].type()) return false;
+    for (int r = 0; r < a[i].rows; ++r)
+      if (std::memcmp(a[i].ptr(r), b[i].ptr(r), static_cast<size_t>(a[i].cols) * a[i].elemSize()) != 0) return false;
+  }
+  return true;
+}
+
+Status check_repeats(int repeats) {
+  if (repeats < 1 || repeats > kMaxRepeats)
+    return InvalidArgument("repeats: must be in [1, " + std::to_string(kMaxRepeats) + "], got " + std::to_string(repeats));
+  return Status::Ok();
+}
+
 // The start both sides share: linear blending unless the options ask for a flat start.
 Result<std::vector<cv::Mat>> start_layers(const Scene& scene, const ProblemSpec& spec, const SolveOptions& o) {
   if (o.start == StartKind::kZero || o.start == StartKind::kHalf) {
@@ -206,34 +222,52 @@ Result<Quality> measure_quality(const std::vector<cv::Mat>& layers, const Scene&
   return q;
 }
 
+size_t middle_run(const std::vector<double>& times_s) {
+  std::vector<size_t> order(times_s.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return times_s[a] < times_s[b]; });
+  return order.empty() ? 0 : order[order.size() / 2];
+}
+
 Result<OfflineReport> run_offline(const OfflineCase& c) {
+  FRO_RETURN_IF_ERROR(check_repeats(c.repeats));
   OfflineReport rep;
   ProblemSpec spec = c.spec;
   spec.focal_depths_d = resolve_focal_depths(c.spec, &c.scene);
   rep.focal_depths_d = spec.focal_depths_d;
   const int channels = c.scene.channels();
 
-  {  // Ours.
+  std::vector<SideReport> runs;  // ours, each from a fresh Solver
+  for (int k = 0; k < c.repeats; ++k) {
+    SideReport run;
     PeakRssProbe rss;
     const double cpu0 = process_cpu_seconds();
     const auto t0 = Clock::now();
     FRO_ASSIGN_OR_RETURN(auto solver, Solver::create(spec, c.options));
-    rep.ours.model_s = seconds_since(t0);
+    run.model_s = seconds_since(t0);
     FRO_ASSIGN_OR_RETURN(SolveResult r, solver->solve(c.scene));
-    rep.ours.iterations_s = r.summary.solve_s;
-    rep.ours.targets_s = std::max(0.0, r.summary.setup_s - rep.ours.model_s);
-    rep.ours.rows = r.summary.rows;
-    rep.ours.cols = r.summary.cols;
-    rep.ours.residual_history = r.summary.residual_history;
+    run.iterations_s = r.summary.solve_s;
+    run.targets_s = std::max(0.0, r.summary.setup_s - run.model_s);
+    run.rows = r.summary.rows;
+    run.cols = r.summary.cols;
+    run.residual_history = r.summary.residual_history;
     if (solver->model()) {
-      rep.ours.model_name = solver->model()->name();
-      rep.ours.model_bytes = solver->model()->memory_bytes();
+      run.model_name = solver->model()->name();
+      run.model_bytes = solver->model()->memory_bytes();
     }
-    rep.ours.layers = std::move(r.layers);
+    run.layers = std::move(r.layers);
     solver.reset();
-    rep.ours.peak_rss_bytes = rss.peak_bytes();
-    rep.ours.cpu_s = process_cpu_seconds() - cpu0;
+    run.peak_rss_bytes = rss.peak_bytes();
+    run.cpu_s = process_cpu_seconds() - cpu0;
+    rep.ours_runs_time_s.push_back(run.time_s());
+    if (!runs.empty()) rep.ours_runs_identical = rep.ours_runs_identical && same_bits(run.layers, runs.front().layers);
+    runs.push_back(std::move(run));
   }
+  // Peak memory: the first run's, the only one that starts from the process's own state (later
+  // runs start with what the allocator kept of earlier ones: 249 against 322 MB in the realtime case).
+  const std::uint64_t first_peak_rss = runs.front().peak_rss_bytes;
+  rep.ours = std::move(runs[middle_run(rep.ours_runs_time_s)]);
+  rep.ours.peak_rss_bytes = first_peak_rss;
 
   if (c.run_baseline) {
     PeakRssProbe rss;
@@ -271,26 +305,36 @@ Result<OfflineReport> run_offline(const OfflineCase& c) {
 
 Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
   if (c.frames.size() < 2) return InvalidArgument("realtime: needs at least 2 frames (frame 0 only seeds the warm start)");
+  FRO_RETURN_IF_ERROR(check_repeats(c.repeats));
   RealtimeReport rep;
   ProblemSpec spec = c.spec;
   spec.focal_depths_d = resolve_focal_depths(c.spec, &c.frames.front());
   const int channels = c.frames.front().channels();
 
   std::optional<detail::FastTargetGeometry> target_geometry;
-  double solver_targets_total = 0;
   // The frame the baseline ends on (it solves fewer frames): ours' layers there are kept for a
   // quality comparison on the same picture.
   const int baseline_frame = std::min<int>(c.baseline_frames, static_cast<int>(c.frames.size()) - 1);
-  std::vector<cv::Mat> ours_at_baseline_frame;
-  {  // Ours: the model is built once; each frame renders its targets and warm-starts.
+  // One run of ours over the stream: the model is built once; each frame renders its targets and
+  // warm-starts. What the report takes from the run.
+  struct OursRun {
+    SideReport side;
+    double solves_per_s = 0, iteration_solves_per_s = 0, solver_targets_total = 0, mean_patched_fraction = 0;
+    BlockTally blocks;
+    std::string block_refused;
+    std::vector<cv::Mat> at_baseline_frame;
+  };
+  std::vector<OursRun> runs;
+  for (int k = 0; k < c.repeats; ++k) {
+    OursRun run;
     PeakRssProbe rss;
     double cpu_frames = 0;
     auto t0 = Clock::now();
     FRO_ASSIGN_OR_RETURN(auto solver, Solver::create(spec, c.options));
-    rep.ours.model_s = seconds_since(t0);
+    run.side.model_s = seconds_since(t0);
     if (solver->model()) {
-      rep.ours.model_name = solver->model()->name();
-      rep.ours.model_bytes = solver->model()->memory_bytes();
+      run.side.model_name = solver->model()->name();
+      run.side.model_bytes = solver->model()->memory_bytes();
     }
     std::vector<cv::Mat> seed;
     if (c.seed_iterations > 0) {
@@ -315,7 +359,7 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
         FRO_ASSIGN_OR_RETURN(std::vector<cv::Mat> blend, update_linear_blend(c.frames[f - 1], blend_before, c.frames[f], spec.stack));
         double fraction = 0;
         FRO_ASSIGN_OR_RETURN(patched, patched_warm_start(prev.layers, blend_before, blend, c.patch_margin_px, &fraction));
-        rep.mean_patched_fraction += fraction / static_cast<double>(c.frames.size() - 1);
+        run.mean_patched_fraction += fraction / static_cast<double>(c.frames.size() - 1);
         blend_before = std::move(blend);
         start = &patched;
       }
@@ -323,28 +367,44 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
       frame_total += seconds_since(t0);
       cpu_frames += process_cpu_seconds() - cpu0;
       iter_total += r.summary.solve_s;
-      solver_targets_total += r.summary.targets_s;
-      rep.blocks.add(r.summary);
-      if (!r.summary.block_update && rep.block_refused.empty()) rep.block_refused = r.summary.block_refused;
-      rep.ours.rows = r.summary.rows;
-      rep.ours.cols = r.summary.cols;
-      if (static_cast<int>(f) == baseline_frame) ours_at_baseline_frame = r.layers;
+      run.solver_targets_total += r.summary.targets_s;
+      run.blocks.add(r.summary);
+      if (!r.summary.block_update && run.block_refused.empty()) run.block_refused = r.summary.block_refused;
+      run.side.rows = r.summary.rows;
+      run.side.cols = r.summary.cols;
+      if (static_cast<int>(f) == baseline_frame) run.at_baseline_frame = r.layers;
       prev = std::move(r);
     }
-    rep.blocks.finish();
-    rep.frames_timed = static_cast<int>(c.frames.size()) - 1;
-    rep.ours.iterations_s = iter_total / rep.frames_timed;
-    rep.ours.targets_s = (frame_total - iter_total) / rep.frames_timed;
-    rep.solves_per_s = rep.frames_timed / frame_total;
-    rep.iteration_solves_per_s = iter_total > 0 ? rep.frames_timed / iter_total : 0;
-    rep.ours.layers = std::move(prev.layers);
-    rep.ours.cpu_s = cpu_frames / rep.frames_timed;  // per frame
-    if (c.options.targets == TargetKind::kFast && solver->model())
+    run.blocks.finish();
+    const int frames_timed = static_cast<int>(c.frames.size()) - 1;
+    run.side.iterations_s = iter_total / frames_timed;
+    run.side.targets_s = (frame_total - iter_total) / frames_timed;
+    run.solves_per_s = frames_timed / frame_total;
+    run.iteration_solves_per_s = iter_total > 0 ? frames_timed / iter_total : 0;
+    run.side.layers = std::move(prev.layers);
+    run.side.cpu_s = cpu_frames / frames_timed;  // per frame
+    if (c.options.targets == TargetKind::kFast && solver->model() && !target_geometry)
       target_geometry = detail::FastTargetGeometry{detail::rig_fov(spec.stack), solver->model()->setup().views, spec.retina,
                                                    solver->model()->kept_rows(0)};
     solver.reset();
-    rep.ours.peak_rss_bytes = rss.peak_bytes();
+    run.side.peak_rss_bytes = rss.peak_bytes();
+    rep.ours_runs_solves_per_s.push_back(run.solves_per_s);
+    if (!runs.empty()) rep.ours_runs_identical = rep.ours_runs_identical && same_bits(run.side.layers, runs.front().side.layers);
+    runs.push_back(std::move(run));
   }
+  std::vector<double> frame_times_s;  // the middle run by time a frame
+  for (double sps : rep.ours_runs_solves_per_s) frame_times_s.push_back(1.0 / sps);
+  OursRun& middle = runs[middle_run(frame_times_s)];
+  rep.frames_timed = static_cast<int>(c.frames.size()) - 1;
+  rep.ours = std::move(middle.side);
+  rep.ours.peak_rss_bytes = runs.front().side.peak_rss_bytes;  // the first run's, as in run_offline
+  rep.solves_per_s = middle.solves_per_s;
+  rep.iteration_solves_per_s = middle.iteration_solves_per_s;
+  rep.mean_patched_fraction = middle.mean_patched_fraction;
+  rep.blocks = middle.blocks;
+  rep.block_refused = middle.block_refused;
+  const double solver_targets_total = middle.solver_targets_total;
+  std::vector<cv::Mat> ours_at_baseline_frame = std::move(middle.at_baseline_frame);
   if (target_geometry) {
     FRO_ASSIGN_OR_RETURN(rep.streaming_targets, measure_streaming_targets(c.frames, *target_geometry, channels));
     const double frame_s = 1.0 / rep.solves_per_s;

@@ -73,6 +73,15 @@ struct SideReport {
   std::vector<cv::Mat> layers;
 };
 
+// Repeated timings of ours (OfflineCase::repeats, RealtimeCase::repeats): each repeat runs ours
+// afresh in the same process, and the report's figures are those of the middle run, by time: for
+// an even count the slower of the two middle runs. Why: on a shared host one run can land in a
+// slow minute; the middle of several says what the code does, and the list says how much the host
+// moved it. The baseline runs once (it is slow, and only its ratio to ours is quoted).
+inline constexpr int kMaxRepeats = 100;
+// Index of the middle run of `times_s` (seconds, lower is better) as above; 0 for one run.
+size_t middle_run(const std::vector<double>& times_s);
+
 struct OfflineCase {
   ProblemSpec spec;
   SolveOptions options;
@@ -80,9 +89,12 @@ struct OfflineCase {
   bool run_baseline = true;
   bool measure = true;  // quality of both sides
   QualityOptions quality;
+  int repeats = 1;  // ours' timed runs, in [1, kMaxRepeats]
 };
 struct OfflineReport {
-  SideReport ours, baseline;
+  SideReport ours, baseline;  // ours: the middle run (peak_rss_bytes: the first run's, see run_offline)
+  std::vector<double> ours_runs_time_s;  // every run's time_s, in run order
+  bool ours_runs_identical = true;       // every run's layers, bit for bit, equal to the first's
   bool baseline_ran = false;
   // When the full baseline matrix would not fit, it runs on a smaller retina (and says so).
   optics::ImageSampling baseline_retina;
@@ -114,6 +126,7 @@ struct RealtimeCase {
   // has run for a while has a converged background; a short run of frames from a 5-iteration seed
   // measures mostly how far the background got (docs/PERFORMANCE.md, session 8). Ours only.
   int seed_iterations = 0;
+  int repeats = 1;  // ours' timed runs of the whole stream, in [1, kMaxRepeats]
 };
 // Fast targets only: the timed frames' targets rendered both ways side by side, on the solver's own
 // geometry (views, kept rows): in full (detail::render_scene_targets_fast, what Solver::solve runs
@@ -138,7 +151,11 @@ struct BlockTally {
   void finish();                    // sums -> means
 };
 struct RealtimeReport {
-  SideReport ours, baseline;  // targets_s and iterations_s are per frame (means)
+  // targets_s and iterations_s are per frame (means). Ours: the middle run of the stream
+  // (peak_rss_bytes: the first run's, see run_offline).
+  SideReport ours, baseline;
+  std::vector<double> ours_runs_solves_per_s;  // every run's solves_per_s, in run order
+  bool ours_runs_identical = true;             // every run's last layers, bit for bit, equal to the first's
   StreamingTargetsReport streaming_targets;
   double solves_per_s = 0, baseline_solves_per_s = 0;                          // targets + iterations
   double iteration_solves_per_s = 0, baseline_iteration_solves_per_s = 0;      // iterations only

@@ -96,6 +96,10 @@ class BenchCommand final : public cli::Command {
     o.option("--refresh-share", &refresh_share_,
              "realtime, --skip-unchanged: the share of every view's rows each frame refreshes besides the changed ones, "
              "cycling over the rows (default 0.0625; 0: only the changed)");
+    o.option("--repeats", &repeats_,
+             "offline, offline_exact, realtime: time ours this many times in the one process (each run afresh) and report the "
+             "middle run by time, for an even count the slower of the two middle ones; the goal is judged on it, and every "
+             "run's figure is listed (time_s_runs / solves_per_s_runs). The baseline runs once");
     o.option("--out", &out_, "also write the JSON to this file (atomically)");
     o.flag("--no-host-probe", &no_host_probe_,
            "skip the host probe (multiply-add, memory-read and dependent-load rates before and after the cases, about 0.5 s each: "
@@ -167,6 +171,10 @@ class BenchCommand final : public cli::Command {
                         {"focal_depths_d", r.focal_depths_d},
                         {"ours", side_json(r.ours, q)}};
     j["goal_met"] = r.ours.time_s() < goal_s && (r.ours.peak_rss_bytes == 0 || mb(r.ours.peak_rss_bytes) < goal_mb);
+    j["repeats"] = r.ours_runs_time_s.size();
+    j["time_s_runs"] = r.ours_runs_time_s;
+    j["goal_met_runs"] = std::count_if(r.ours_runs_time_s.begin(), r.ours_runs_time_s.end(), [&](double t) { return t < goal_s; });
+    j["runs_identical"] = r.ours_runs_identical;
     if (q) j["worst_gaze_fpsnr_db"] = r.ours.quality.worst_gaze_fpsnr_db;
     if (r.baseline_ran) {
       j["baseline_time_s"] = r.baseline.time_s();
@@ -222,6 +230,9 @@ class BenchCommand final : public cli::Command {
     if (frames_ < 2) return InvalidArgument("--frames: needs at least 2 (the first seeds the warm start), got " + std::to_string(frames_));
     if (baseline_frames_ < 1) return InvalidArgument("--baseline-frames: must be >= 1");
     if (eval_samples_ < 1 || eval_samples_ > 64) return InvalidArgument("--eval-pupil-samples: must be in [1, 64]");
+    if (repeats_ < 1 || repeats_ > solver::baseline::kMaxRepeats)
+      return InvalidArgument("--repeats: must be in [1, " + std::to_string(solver::baseline::kMaxRepeats) + "], got " +
+                             std::to_string(repeats_));
     nlohmann::json cases = nlohmann::json::array();
     const bool all = case_ == "all";
     FRO_ASSIGN_OR_RETURN(const solver::baseline::QualityOptions q_options, quality());
@@ -229,7 +240,8 @@ class BenchCommand final : public cli::Command {
     std::optional<OfflineReport> fast;
     if (all || case_ == "offline" || case_ == "offline_exact") {
       FRO_ASSIGN_OR_RETURN(solver::Scene scene, offline_scene());
-      solver::baseline::OfflineCase oc{offline_spec(), options(solver::ModelKind::kFast, 100), scene, !no_baseline_, !no_quality_, q_options};
+      solver::baseline::OfflineCase oc{offline_spec(), options(solver::ModelKind::kFast, 100), scene, !no_baseline_, !no_quality_, q_options,
+                                       repeats_};
       if (all || case_ == "offline") {
         FRO_ASSIGN_OR_RETURN(OfflineReport r, solver::baseline::run_offline(oc));
         cases.push_back(offline_json("offline", r, 1.5, 1024));
@@ -258,7 +270,7 @@ class BenchCommand final : public cli::Command {
       ro.settle_frames = settle_frames_;
       solver::baseline::RealtimeCase rc{spec, ro, std::move(frames), !no_baseline_,
                                         baseline_frames_, !no_quality_, q_options, realtime_start_ != "blend",
-                                        realtime_start_ == "patched", realtime_patch_margin_, seed_iterations_};
+                                        realtime_start_ == "patched", realtime_patch_margin_, seed_iterations_, repeats_};
       FRO_ASSIGN_OR_RETURN(RealtimeReport r, solver::baseline::run_realtime(rc));
       const bool q = !no_quality_;
       nlohmann::json j = {{"name", "realtime"},
@@ -270,6 +282,11 @@ class BenchCommand final : public cli::Command {
                           {"peak_rss_mb", mb(r.ours.peak_rss_bytes)},
                           {"goal_solves_per_s", 30.0},
                           {"goal_met", r.solves_per_s >= 30.0},
+                          {"repeats", r.ours_runs_solves_per_s.size()},
+                          {"solves_per_s_runs", r.ours_runs_solves_per_s},
+                          {"goal_met_runs", std::count_if(r.ours_runs_solves_per_s.begin(), r.ours_runs_solves_per_s.end(),
+                                                          [](double sps) { return sps >= 30.0; })},
+                          {"runs_identical", r.ours_runs_identical},
                           {"ours", side_json(r.ours, q)}};
       if (q) j["worst_gaze_fpsnr_db"] = r.ours.quality.worst_gaze_fpsnr_db;
       if (ro.skip_unchanged) {
@@ -493,7 +510,13 @@ class BenchCommand final : public cli::Command {
           os << line;
         }
       }
-      os << (c["goal_met"].get<bool>() ? "   goal met" : "   goal NOT met") << "\n";
+      os << (c["goal_met"].get<bool>() ? "   goal met" : "   goal NOT met");
+      if (c.contains("repeats") && c["repeats"].get<int>() > 1) {
+        std::snprintf(line, sizeof line, " (middle of %d runs; met in %d%s)", c["repeats"].get<int>(), c["goal_met_runs"].get<int>(),
+                      c["runs_identical"].get<bool>() ? "" : "; the runs' layers DIFFER");
+        os << line;
+      }
+      os << "\n";
     }
     if (j.contains("host")) {
       const auto& b = j["host"]["before"];
@@ -518,6 +541,7 @@ class BenchCommand final : public cli::Command {
   std::string skip_unchanged_text_ = "on";
   int settle_frames_ = 8;
   int seed_iterations_ = 0;
+  int repeats_ = 1;
   std::string adaptive_scenes_, adaptive_choices_ = "focal,samples,views,tiles", targets_ = "exact";
   std::string case_ = "all", scene_ = "rgbd", out_, adaptive_size_ = "half", model_ = "exact", eval_retina_ = "600x300";
   int frames_ = 31, baseline_frames_ = 3, threads_ = 0, eval_samples_ = 11, iterations_ = 30;
