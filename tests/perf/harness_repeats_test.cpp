@@ -27,6 +27,21 @@ SolveOptions fast_sart(int iterations) {
   return o;
 }
 
+// The moving object's stream at the tiny size: ours only, no quality.
+RealtimeCase tiny_stream(int frames, int iterations, int repeats) {
+  SceneGeometry g{70, 36, {38.0, 19.0}, false, 3};
+  auto sequence = moving_object_sequence(g, 1.0, 0.4, 0.10, 0.5, frames);
+  EXPECT_TRUE(sequence.ok()) << sequence.status().to_string();
+  RealtimeCase c;
+  c.spec = tiny_spec();
+  c.options = fast_sart(iterations);
+  if (sequence.ok()) c.frames = *sequence;
+  c.run_baseline = false;
+  c.measure = false;
+  c.repeats = repeats;
+  return c;
+}
+
 TEST(HarnessRepeats, TheMiddleRunIsTheMedianOrTheSlowerOfTheTwoMiddleOnes) {
   EXPECT_EQ(middle_run({}), 0u);
   EXPECT_EQ(middle_run({5.0}), 0u);
@@ -52,17 +67,7 @@ TEST(HarnessRepeats, OfflineTimesEveryRunAndReportsTheMiddleOne) {
 }
 
 TEST(HarnessRepeats, RealtimeRunsTheWholeStreamEveryTime) {
-  SceneGeometry g{70, 36, {38.0, 19.0}, false, 3};
-  auto frames = moving_object_sequence(g, 1.0, 0.4, 0.10, 0.5, 3);
-  ASSERT_TRUE(frames.ok()) << frames.status().to_string();
-  RealtimeCase c;
-  c.spec = tiny_spec();
-  c.options = fast_sart(2);
-  c.frames = *frames;
-  c.run_baseline = false;
-  c.measure = false;
-  c.repeats = 2;
-  auto r = run_realtime(c);
+  auto r = run_realtime(tiny_stream(3, 2, 2));
   ASSERT_TRUE(r.ok()) << r.status().to_string();
   ASSERT_EQ(r->ours_runs_solves_per_s.size(), 2u);
   // Of two runs the slower is reported.
@@ -82,16 +87,7 @@ TEST(HarnessRepeats, RefusesACountOutsideItsRangeNamingIt) {
     EXPECT_EQ(r.status().code(), ErrorCode::kInvalidArgument);
     EXPECT_NE(r.status().message().find("repeats"), std::string::npos) << r.status().to_string();
   }
-  auto frames = moving_object_sequence(g, 1.0, 0.4, 0.10, 0.5, 2);
-  ASSERT_TRUE(frames.ok());
-  RealtimeCase rc;
-  rc.spec = tiny_spec();
-  rc.options = fast_sart(1);
-  rc.frames = *frames;
-  rc.run_baseline = false;
-  rc.measure = false;
-  rc.repeats = 0;
-  auto rr = run_realtime(rc);
+  auto rr = run_realtime(tiny_stream(2, 1, 0));
   ASSERT_FALSE(rr.ok());
   EXPECT_NE(rr.status().message().find("repeats"), std::string::npos);
 }
