@@ -260,14 +260,19 @@ Result<OfflineReport> run_offline(const OfflineCase& c) {
     run.peak_rss_bytes = rss.peak_bytes();
     run.cpu_s = process_cpu_seconds() - cpu0;
     rep.ours_runs_time_s.push_back(run.time_s());
-    if (!runs.empty()) rep.ours_runs_identical = rep.ours_runs_identical && same_bits(run.layers, runs.front().layers);
+    if (!runs.empty()) {  // only the first run's layers are kept: a hundred runs would hold a hundred copies
+      rep.ours_runs_identical = rep.ours_runs_identical && same_bits(run.layers, runs.front().layers);
+      run.layers.clear();
+    }
     runs.push_back(std::move(run));
   }
   // Peak memory: the first run's, the only one that starts from the process's own state (later
   // runs start with what the allocator kept of earlier ones: 249 against 322 MB in the realtime case).
   const std::uint64_t first_peak_rss = runs.front().peak_rss_bytes;
+  std::vector<cv::Mat> first_layers = std::move(runs.front().layers);
   rep.ours = std::move(runs[middle_run(rep.ours_runs_time_s)]);
   rep.ours.peak_rss_bytes = first_peak_rss;
+  rep.ours.layers = std::move(first_layers);
 
   if (c.run_baseline) {
     PeakRssProbe rss;
@@ -389,22 +394,28 @@ Result<RealtimeReport> run_realtime(const RealtimeCase& c) {
     solver.reset();
     run.side.peak_rss_bytes = rss.peak_bytes();
     rep.ours_runs_solves_per_s.push_back(run.solves_per_s);
-    if (!runs.empty()) rep.ours_runs_identical = rep.ours_runs_identical && same_bits(run.side.layers, runs.front().side.layers);
+    if (!runs.empty()) {  // only the first run's layers are kept, as in run_offline
+      rep.ours_runs_identical = rep.ours_runs_identical && same_bits(run.side.layers, runs.front().side.layers);
+      run.side.layers.clear();
+      run.at_baseline_frame.clear();
+    }
     runs.push_back(std::move(run));
   }
   std::vector<double> frame_times_s;  // the middle run by time a frame
   for (double sps : rep.ours_runs_solves_per_s) frame_times_s.push_back(1.0 / sps);
+  std::vector<cv::Mat> first_layers = std::move(runs.front().side.layers);
+  std::vector<cv::Mat> ours_at_baseline_frame = std::move(runs.front().at_baseline_frame);
   OursRun& middle = runs[middle_run(frame_times_s)];
   rep.frames_timed = static_cast<int>(c.frames.size()) - 1;
   rep.ours = std::move(middle.side);
   rep.ours.peak_rss_bytes = runs.front().side.peak_rss_bytes;  // the first run's, as in run_offline
+  rep.ours.layers = std::move(first_layers);
   rep.solves_per_s = middle.solves_per_s;
   rep.iteration_solves_per_s = middle.iteration_solves_per_s;
   rep.mean_patched_fraction = middle.mean_patched_fraction;
   rep.blocks = middle.blocks;
   rep.block_refused = middle.block_refused;
   const double solver_targets_total = middle.solver_targets_total;
-  std::vector<cv::Mat> ours_at_baseline_frame = std::move(middle.at_baseline_frame);
   if (target_geometry) {
     FRO_ASSIGN_OR_RETURN(rep.streaming_targets, measure_streaming_targets(c.frames, *target_geometry, channels));
     const double frame_s = 1.0 / rep.solves_per_s;

@@ -92,7 +92,9 @@ struct OfflineCase {
   int repeats = 1;  // ours' timed runs, in [1, kMaxRepeats]
 };
 struct OfflineReport {
-  SideReport ours, baseline;  // ours: the middle run (peak_rss_bytes: the first run's, see run_offline)
+  // ours: the middle run's figures; its peak_rss_bytes and layers are the first run's (run_offline
+  // says why; ours_runs_identical says whether every run's layers equal them).
+  SideReport ours, baseline;
   std::vector<double> ours_runs_time_s;  // every run's time_s, in run order
   bool ours_runs_identical = true;       // every run's layers, bit for bit, equal to the first's
   bool baseline_ran = false;
@@ -151,8 +153,8 @@ struct BlockTally {
   void finish();                    // sums -> means
 };
 struct RealtimeReport {
-  // targets_s and iterations_s are per frame (means). Ours: the middle run of the stream
-  // (peak_rss_bytes: the first run's, see run_offline).
+  // targets_s and iterations_s are per frame (means). Ours: the middle run of the stream; its
+  // peak_rss_bytes, layers and quality are the first run's, as in OfflineReport.
   SideReport ours, baseline;
   std::vector<double> ours_runs_solves_per_s;  // every run's solves_per_s, in run order
   bool ours_runs_identical = true;             // every run's last layers, bit for bit, equal to the first's

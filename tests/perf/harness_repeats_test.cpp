@@ -74,6 +74,9 @@ TEST(HarnessRepeats, RealtimeRunsTheWholeStreamEveryTime) {
   EXPECT_EQ(r->solves_per_s, std::min(r->ours_runs_solves_per_s[0], r->ours_runs_solves_per_s[1]));
   EXPECT_EQ(r->frames_timed, 2);
   EXPECT_TRUE(r->ours_runs_identical);
+  // The layers (the first run's, equal to every other's) are there for the quality figures.
+  ASSERT_EQ(r->ours.layers.size(), 2u);
+  EXPECT_FALSE(r->ours.layers[0].empty());
 }
 
 TEST(HarnessRepeats, RefusesACountOutsideItsRangeNamingIt) {
