@@ -1,6 +1,7 @@
 #include "solver/fast_target_renderer.h"
 
 #include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #ifdef __AVX2__
@@ -192,7 +193,7 @@ FastTargetRenderer::FastTargetRenderer(FastTargetGeometry geometry, bool track_c
 }
 
 void FastTargetRenderer::reset() {
-  rendered_rows_.clear();
+  changed_rows_.clear();
   planes_.clear();
   order_.clear();
   channels_ = 0;
@@ -325,7 +326,7 @@ Status FastTargetRenderer::render_plane(const ScenePlane& p, int channels, Plane
 
 // The one compositing both paths run, so that a re-rendered row equals a fully rendered one: front
 // to back, each plane adds its premultiplied colour times what the planes before it let through.
-void FastTargetRenderer::composite_rows(const std::vector<RowRun>* runs, int channels) {
+void FastTargetRenderer::composite_rows(const std::vector<RowRun>* runs, int channels, std::uint8_t* differs) {
   const std::int64_t rows = this->rows();
   std::vector<RowRun> all;
   if (!runs) {  // every row, in blocks for the threads
@@ -345,15 +346,16 @@ void FastTargetRenderer::composite_rows(const std::vector<RowRun>* runs, int cha
   for (std::int64_t k = 0; k < n_runs; ++k) {
     const RowRun run = (*runs)[static_cast<size_t>(k)];
     for (std::int64_t g0 = run.begin; g0 < run.end; g0 += kBlock) {
-      composite_block(visible, channels, rows, g0, std::min(kBlock, run.end - g0), t, interleaved);
+      composite_block(visible, channels, rows, g0, std::min(kBlock, run.end - g0), t, interleaved, differs);
     }
   }
 }
 
 // Rows [g0, g0 + n) of composite_rows, n <= kCompositeBlock.
 void FastTargetRenderer::composite_block(const std::vector<const PlaneState*>& visible, int channels, std::int64_t rows,
-                                         std::int64_t g0, std::int64_t n, float* t, float* interleaved) {
+                                         std::int64_t g0, std::int64_t n, float* t, float* interleaved, std::uint8_t* differs) {
   float acc[3][kCompositeBlock] = {}, transmit[kCompositeBlock];
+  std::uint8_t changed[kCompositeBlock] = {};  // with differs: some channel's bits changed
   std::fill(transmit, transmit + n, 1.f);
   // Eight rows at a time, written out: -O2's cost model leaves these loops scalar (most of a
   // stream's blocks are short runs), and they were a quarter of its incremental targets. The
@@ -379,12 +381,27 @@ void FastTargetRenderer::composite_block(const std::vector<const PlaneState*>& v
     for (; i < n; ++i) transmit[i] = let_through(transmit[i], alpha_seen[i]);
   }
   for (int c = 0; c < channels; ++c) {
+    float* out = t + c * rows + g0;
     std::int64_t i = 0;
 #ifdef __AVX2__
-    for (; i < n8; i += 8) _mm256_storeu_ps(t + c * rows + g0 + i, clamp01(_mm256_loadu_ps(acc[c] + i)));
+    for (; i < n8; i += 8) {
+      const __m256 v = clamp01(_mm256_loadu_ps(acc[c] + i));
+      if (differs) {
+        // Bits, not values: -0 against +0 counts as a change, as the plane comparison does.
+        const __m256i same = _mm256_cmpeq_epi32(_mm256_castps_si256(v), _mm256_loadu_si256(reinterpret_cast<const __m256i*>(out + i)));
+        const int m = ~_mm256_movemask_ps(_mm256_castsi256_ps(same)) & 0xff;
+        for (int k = 0; k < 8; ++k) changed[i + k] |= static_cast<std::uint8_t>((m >> k) & 1);
+      }
+      _mm256_storeu_ps(out + i, v);
+    }
 #endif
-    for (; i < n; ++i) t[c * rows + g0 + i] = std::clamp(acc[c][i], 0.f, 1.f);
+    for (; i < n; ++i) {
+      const float v = std::clamp(acc[c][i], 0.f, 1.f);
+      if (differs) changed[i] |= std::bit_cast<std::uint32_t>(v) != std::bit_cast<std::uint32_t>(out[i]);
+      out[i] = v;
+    }
   }
+  if (differs) std::copy(changed, changed + n, differs + g0);
   if (!interleaved) return;
   std::int64_t i = 0;
 #ifdef __AVX2__
@@ -604,14 +621,18 @@ Result<FastTargetReport> FastTargetRenderer::render(const Scene& scene, int chan
         rep.rows_rendered += tiles_[t].end - tiles_[t].begin;
       }
     }
-  composite_rows(&runs, channels);
-  // The runs come family by family and tile by tile; the rendered rows are them in ascending order.
+  row_differs_.resize(static_cast<size_t>(rows()));  // written on the runs' rows, read only there
+  composite_rows(&runs, channels, row_differs_.data());
+  // The runs come family by family and tile by tile; the changed rows are those of them whose
+  // bits changed, in ascending order.
   std::sort(runs.begin(), runs.end(), [](const RowRun& a, const RowRun& b) { return a.begin < b.begin; });
-  rendered_rows_.clear();
-  for (const RowRun& run : runs) {
-    if (!rendered_rows_.empty() && rendered_rows_.back().end >= run.begin) rendered_rows_.back().end = std::max(rendered_rows_.back().end, run.end);
-    else rendered_rows_.push_back({run.begin, run.end});
-  }
+  changed_rows_.clear();
+  for (const RowRun& run : runs)
+    for (std::int64_t g = run.begin; g < run.end; ++g) {
+      if (!row_differs_[static_cast<size_t>(g)]) continue;
+      if (!changed_rows_.empty() && changed_rows_.back().end >= g) changed_rows_.back().end = std::max(changed_rows_.back().end, g + 1);
+      else changed_rows_.push_back({g, g + 1});
+    }
   return finish(rep);
 }
 

@@ -93,11 +93,13 @@ class FastTargetRenderer {
   std::uint64_t history_bytes(const Scene& scene, int channels) const;
   const FastTargetGeometry& geometry() const { return geometry_; }
 
-  // The rows the last render re-rendered when it was incremental (report.full false): runs of rows
-  // v * R + r, ascending. Every other row holds the previous frame's target, bit for bit. Empty
-  // after a full render. Why: a stream's block-coordinate solve updates only what these rows see
-  // (SolveOptions::skip_unchanged).
-  const std::vector<IndexRange>& rendered_rows() const { return rendered_rows_; }
+  // The rows whose targets the last render changed when it was incremental (report.full false):
+  // runs of rows v * R + r, ascending, each with some channel whose bits differ from the previous
+  // frame's. Every other row holds the previous frame's target, bit for bit. Empty after a full
+  // render. Why: a stream's block-coordinate solve updates only what these rows see
+  // (SolveOptions::skip_unchanged), and about 60 % of the rows a realtime frame re-renders (whole
+  // tiles that a change might reach) come out as they were (docs/PERFORMANCE.md, session 17).
+  const std::vector<IndexRange>& changed_rows() const { return changed_rows_; }
 
   // One frame, no stream: what render_scene_targets_fast runs (no change tracking is built and no
   // frame is kept; the scene is not validated again: its callers have).
@@ -143,11 +145,12 @@ class FastTargetRenderer {
   struct RowRun {
     std::int64_t begin = 0, end = 0;  // rows v * R + r, end exclusive
   };
-  // targets_ at the listed runs of rows, or every row when null, from the planes' seen.
-  void composite_rows(const std::vector<RowRun>* runs, int channels);
+  // targets_ at the listed runs of rows, or every row when null, from the planes' seen. With
+  // `differs`, each composited row's byte there says whether some channel's bits changed.
+  void composite_rows(const std::vector<RowRun>* runs, int channels, std::uint8_t* differs = nullptr);
   static constexpr std::int64_t kCompositeBlock = 64;  // rows composited at a time
   static void composite_block(const std::vector<const PlaneState*>& visible, int channels, std::int64_t rows, std::int64_t g0,
-                              std::int64_t n, float* t, float* interleaved);
+                              std::int64_t n, float* t, float* interleaved, std::uint8_t* differs);
   Result<FastTargetReport> render_full(const Scene& scene, int channels, std::string reason);
 
   FastTargetGeometry geometry_;
@@ -162,7 +165,8 @@ class FastTargetRenderer {
   int channels_ = 0;                       // of targets_; 0: no previous frame
   std::vector<float> targets_;
   std::vector<float> interleaved_;  // three channels, a kept frame: targets_ interleaved; else empty
-  std::vector<IndexRange> rendered_rows_;  // of the last incremental render
+  std::vector<IndexRange> changed_rows_;   // of the last incremental render
+  std::vector<std::uint8_t> row_differs_;  // scratch: per row, whether the last composite changed it
 };
 
 }  // namespace fro::solver::detail

@@ -1221,7 +1221,7 @@ Result<SolveResult> Solver::solve(const Scene& scene, const std::vector<cv::Mat>
     else if (!warm_same_channels) sum.block_refused = "no warm start of the scene's channel count (a stream's frame starts from the previous layers)";
     else if (!targets_full_reason.empty()) sum.block_refused = targets_full_reason;
     else {
-      Result<std::unique_ptr<ProblemBlock>> made = P.make_block(im.block_rows.next(im.fast_targets->rendered_rows(), R, P.num_views(), o.settle_frames, o.refresh_share));
+      Result<std::unique_ptr<ProblemBlock>> made = P.make_block(im.block_rows.next(im.fast_targets->changed_rows(), R, P.num_views(), o.settle_frames, o.refresh_share));
       if (made.ok()) block = std::move(*made), sum.block_from = "changed rows";
       else sum.block_refused = made.status().message();
     }

@@ -94,6 +94,7 @@ TEST(FastTargetRenderer, EveryFrameOfAMovingObjectEqualsAFullRender) {
       auto r = make_renderer(g);
       ASSERT_TRUE(r);
       const int channels = grey ? 1 : 3;
+      std::vector<float> before;
       for (size_t f = 0; f < frames->size(); ++f) {
         auto rep = r->render((*frames)[f], channels);
         ASSERT_TRUE(rep.ok()) << rep.status().message();
@@ -101,6 +102,29 @@ TEST(FastTargetRenderer, EveryFrameOfAMovingObjectEqualsAFullRender) {
         const std::vector<float> full = full_render((*frames)[f], g, channels);
         EXPECT_TRUE(same_bits(r->targets(), full)) << "frame " << f << ", fovea_only " << fovea_only << ", grey " << grey;
         EXPECT_TRUE(interleaves(*r, full, channels)) << "frame " << f << ", fovea_only " << fovea_only << ", grey " << grey;
+        // The changed rows are exactly those whose bits differ from the previous frame's in some
+        // channel, and fewer than the re-rendered ones (whole tiles).
+        const std::int64_t rows = r->rows();
+        std::vector<char> differs(static_cast<size_t>(rows), 0), listed(static_cast<size_t>(rows), 0);
+        std::int64_t n_differ = 0;
+        if (f > 0)
+          for (std::int64_t row = 0; row < rows; ++row) {
+            for (int c = 0; c < channels; ++c)
+              differs[static_cast<size_t>(row)] |= std::memcmp(&full[static_cast<size_t>(c * rows + row)], &before[static_cast<size_t>(c * rows + row)], sizeof(float)) != 0;
+            n_differ += differs[static_cast<size_t>(row)];
+          }
+        std::int64_t last = -1;
+        for (const IndexRange& run : r->changed_rows()) {
+          ASSERT_GT(run.begin, last) << "changed rows out of order or touching";
+          last = run.end;
+          std::fill(listed.begin() + run.begin, listed.begin() + run.end, 1);
+        }
+        EXPECT_EQ(listed, differs) << "frame " << f << ", fovea_only " << fovea_only << ", grey " << grey;
+        if (f > 0) {
+          EXPECT_GT(n_differ, 0);
+          EXPECT_LT(n_differ, rep->rows_rendered);
+        }
+        before = full;
         if (f > 0) {
           // The object moves: some tiles change, but the static background elsewhere is kept.
           EXPECT_GT(rep->tiles_rendered, 0) << f;
