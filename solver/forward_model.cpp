@@ -955,7 +955,7 @@ class FastModel final : public ForwardModel {
   void apply_over(const float* x, float* y, int C, const FastBlock* blk) const {
     if (all_direct_) {
       apply_in_runs(x, y, C, blk ? blk->product_plan : product_plan_, blk ? blk->read : touched_,
-                    (blk ? blk->kept_rows_total : rows()) > 32768);
+                    (blk ? blk->kept_rows_total : rows()) > 32768, blk != nullptr);
       return;
     }
     const std::int64_t L = num_layers();
@@ -991,23 +991,35 @@ class FastModel final : public ForwardModel {
   }
 
   void apply_in_runs(const float* x, float* y, int C, const ProductPlan& plan, const std::vector<std::vector<RowSpan>>& spans,
-                     bool parallel) const {
+                     bool parallel, bool block) const {
     const std::int64_t L = num_layers();
     const size_t G = group_views_.size(), n = plan.items.size();
     ScratchLease lease(*this, C);
     Scratch& sc = lease.get();
     const int threads = parallel ? omp_get_max_threads() : 1;
     while (static_cast<int>(sc.thread_blurred.size()) < threads - 1) sc.thread_blurred.push_back(make_blurred_images(C));
-    // Runs of about equal rows, two per thread (the dynamic schedule evens out a slow core).
+    // Runs of about equal rows, two per thread for the full products (the dynamic schedule evens
+    // out a slow core). A block's products take one run per thread, cut where a band of rows
+    // starts. Why: each run blurs every layer row it reads into its thread's own images, so the
+    // runs on both sides of a cut blur the rows near it. Four runs cut anywhere blurred 1.07-1.44x
+    // a realtime block's read spans, four cut at bands 1.07-1.12x; one run per thread cut at bands
+    // ran the realtime frames 1.018-1.056x faster. The offline case's full products ran 0.94-1.14x
+    // (median 0.97) with one run per thread, so they keep two (docs/PERFORMANCE.md, session 17).
     std::int64_t total = 0;
     for (const WarpItem& w : plan.items) total += w.r1 - w.r0;
-    const std::int64_t runs = parallel ? std::max<std::int64_t>(1, std::min<std::int64_t>(2 * threads, static_cast<std::int64_t>(n))) : 1;
+    const std::int64_t per_thread = block ? 1 : 2;
+    const std::int64_t runs = parallel ? std::max<std::int64_t>(1, std::min<std::int64_t>(per_thread * threads, static_cast<std::int64_t>(n))) : 1;
     std::vector<size_t> run_begin{0};
     std::int64_t rows_so_far = 0;
+    bool cut_due = false;
     for (size_t i = 0; i < n; ++i) {
       rows_so_far += plan.items[i].r1 - plan.items[i].r0;
       if (static_cast<std::int64_t>(run_begin.size()) < runs && rows_so_far * runs >= total * static_cast<std::int64_t>(run_begin.size()))
+        cut_due = true;
+      if (cut_due && i + 1 < n && (!block || plan.items[i + 1].r0 / kWarpBlock != plan.items[i].r0 / kWarpBlock)) {
         run_begin.push_back(i + 1);
+        cut_due = false;
+      }
     }
     run_begin.push_back(n);
     const std::int64_t n_runs = static_cast<std::int64_t>(run_begin.size()) - 1;

@@ -200,10 +200,15 @@ TEST(ParallelProblemBlockTest, TheSameBitsForEveryThreadCount) {
   ASSERT_TRUE(b.ok());
   ASSERT_GT((*b)->row_count(), 32768);
   const std::vector<float> x = random_vector(static_cast<size_t>(P.cols() * 3), 21), y = random_vector(static_cast<size_t>(P.rows() * 3), 22);
+  const std::vector<float> other_x = random_vector(x.size(), 23);
   auto run = [&](int threads, std::vector<float>* px, std::vector<float>* pty) {
     omp_set_num_threads(threads);
     px->assign(y.size(), 0.f);
     pty->assign(x.size(), 0.f);
+    // First a product of another x, so that every thread's blurred images hold other values: a
+    // row the block's apply forgot to blur would be read stale.
+    std::vector<float> scratch(y.size());
+    P.apply_channels(other_x.data(), scratch.data(), 3);
     P.apply_block(**b, x.data(), px->data(), 3);
     P.adjoint_block(**b, y.data(), pty->data(), 3);
   };
