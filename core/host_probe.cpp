@@ -12,6 +12,10 @@
 #include <thread>
 #include <vector>
 
+#if defined(__x86_64__) || defined(__i386__)
+#include <cpuid.h>
+#endif
+
 namespace fro {
 namespace {
 
@@ -49,6 +53,57 @@ double fma_rate(double seconds) {
 }
 
 }  // namespace
+
+CpuIdentity cpu_identity() {
+  CpuIdentity id;
+#if defined(__x86_64__) || defined(__i386__)
+  unsigned a = 0, b = 0, c = 0, d = 0;
+  if (!__get_cpuid(0, &a, &b, &c, &d)) return id;
+  const unsigned max_leaf = a;
+  char vendor[13] = {};
+  std::memcpy(vendor, &b, 4), std::memcpy(vendor + 4, &d, 4), std::memcpy(vendor + 8, &c, 4);
+  id.vendor = vendor;
+  unsigned leaf1_c = 0;
+  if (max_leaf >= 1 && __get_cpuid(1, &a, &b, &c, &d)) {
+    leaf1_c = c;
+    const int base_family = static_cast<int>((a >> 8) & 0xf), base_model = static_cast<int>((a >> 4) & 0xf);
+    id.family = base_family == 0xf ? base_family + static_cast<int>((a >> 20) & 0xff) : base_family;
+    id.model = base_family == 0x6 || base_family == 0xf ? (static_cast<int>((a >> 16) & 0xf) << 4) + base_model : base_model;
+    id.stepping = static_cast<int>(a & 0xf);
+    id.fma = (leaf1_c >> 12) & 1;
+  }
+  // AVX2 and AVX-512 count only where the OS saves their registers (XCR0), as the kernel's flags do.
+  const bool osxsave = (leaf1_c >> 27) & 1;
+  unsigned long long xcr0 = 0;
+  if (osxsave) {
+    unsigned lo = 0, hi = 0;
+    __asm__ volatile("xgetbv" : "=a"(lo), "=d"(hi) : "c"(0));
+    xcr0 = (static_cast<unsigned long long>(hi) << 32) | lo;
+  }
+  const bool ymm = (xcr0 & 0x6) == 0x6, zmm = ymm && (xcr0 & 0xe0) == 0xe0;
+  id.fma = id.fma && ymm;
+  if (max_leaf >= 7) {
+    __cpuid_count(7, 0, a, b, c, d);
+    id.avx2 = ymm && ((b >> 5) & 1);
+    id.avx512f = zmm && ((b >> 16) & 1);
+  }
+  unsigned ext = 0;
+  __cpuid(0x80000000u, ext, b, c, d);
+  if (ext >= 0x80000004u) {
+    char brand[49] = {};
+    for (unsigned leaf = 0; leaf < 3; ++leaf) {
+      unsigned r[4];
+      __cpuid(0x80000002u + leaf, r[0], r[1], r[2], r[3]);
+      std::memcpy(brand + 16 * leaf, r, 16);
+    }
+    std::string s = brand;
+    s.erase(0, s.find_first_not_of(' '));
+    s.erase(s.find_last_not_of(' ') + 1);
+    id.brand = s;
+  }
+#endif
+  return id;
+}
 
 Status validate(const HostProbeOptions& o) {
   if (!(std::isfinite(o.fma_seconds) && o.fma_seconds > 0 && o.fma_seconds <= 10))
@@ -121,6 +176,7 @@ Result<HostProbe> probe_host(const HostProbeOptions& o) {
   p.chase_ns = seconds_since(tc) / static_cast<double>(o.chase_loads) * 1e9;
   volatile std::uint32_t end = at;
   (void)end;
+  p.cpu = cpu_identity();
   p.seconds = seconds_since(t0);
   return p;
 }

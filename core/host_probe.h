@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstddef>
+#include <string>
 
 #include "core/status.h"
 
@@ -22,6 +23,19 @@ struct HostProbeOptions {
 };
 Status validate(const HostProbeOptions& options);
 
+// Which processor the host is, from the CPUID instruction. Why: the project's VMs come from more
+// than one processor generation (AMD family 26 where earlier sessions noted it, a slower family 25
+// on 21 Dec 2026), and the rates alone do not say which one ran a figure.
+struct CpuIdentity {
+  std::string vendor;  // "AuthenticAMD", "GenuineIntel", ...; empty where CPUID is not available
+  std::string brand;   // the processor's brand string (a VM may show a generic one)
+  int family = 0;      // display family: base family, plus the extended family when the base is 15
+  int model = 0;       // display model: with the extended model for families 6 and 15 and up
+  int stepping = 0;
+  bool avx2 = false, fma = false, avx512f = false;  // what the CPU offers and the OS has enabled
+};
+CpuIdentity cpu_identity();
+
 struct HostProbe {
   double fma_gflops_one_thread = 0;   // single-precision FLOP/s (a multiply-add counts 2) / 1e9
   double fma_gflops_all_threads = 0;  // the same, summed over `threads` threads running at once
@@ -29,9 +43,10 @@ struct HostProbe {
   double read_gbps_one_thread = 0;    // bytes read per second / 1e9, one thread
   double chase_ns = 0;                // mean time of one dependent load over chase_bytes
   double seconds = 0;                 // what the probe took, allocation included
+  CpuIdentity cpu;                    // the processor that ran it
 };
 
-// Runs the four measurements one after another. InvalidArgument for bad options (naming the
+// Runs the four measurements one after another, and names the processor. InvalidArgument for bad options (naming the
 // field); ResourceExhausted when the read buffer cannot be allocated.
 Result<HostProbe> probe_host(const HostProbeOptions& options = {});
 

@@ -3,6 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
 
 namespace fro {
 namespace {
@@ -52,6 +56,63 @@ TEST(HostProbe, MeasuresFiniteRatesInAboutTheTimeGiven) {
   EXPECT_GT(r->chase_ns, 0.1);
   EXPECT_LT(r->chase_ns, 1e4);
   EXPECT_GE(r->seconds, 2 * o.fma_seconds);
+}
+
+// The first processor's "key : value" lines of /proc/cpuinfo; empty where there is none.
+std::map<std::string, std::string> first_cpuinfo() {
+  std::map<std::string, std::string> out;
+  std::ifstream in("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(in, line) && !line.empty()) {
+    const size_t colon = line.find(':');
+    if (colon == std::string::npos) continue;
+    std::string key = line.substr(0, colon), value = colon + 1 < line.size() ? line.substr(colon + 2) : "";
+    key.erase(key.find_last_not_of(" \t") + 1);
+    out[key] = value;
+  }
+  return out;
+}
+
+bool has_flag(const std::string& flags, const std::string& flag) {
+  std::istringstream words(flags);
+  for (std::string w; words >> w;)
+    if (w == flag) return true;
+  return false;
+}
+
+// CPUID against what the kernel read from the same instruction: vendor, family, model, stepping,
+// brand, and the vector flags the kernel reports only where the OS enabled them.
+TEST(HostProbe, NamesTheProcessorAsTheKernelDoes) {
+#if !(defined(__x86_64__) || defined(__i386__))
+  GTEST_SKIP() << "CPUID is an x86 instruction";
+#else
+  const std::map<std::string, std::string> info = first_cpuinfo();
+  if (!info.count("vendor_id") || !info.count("cpu family") || !info.count("model") || !info.count("flags"))
+    GTEST_SKIP() << "no x86 /proc/cpuinfo to compare with";
+  const CpuIdentity id = cpu_identity();
+  EXPECT_EQ(id.vendor, info.at("vendor_id"));
+  EXPECT_EQ(std::to_string(id.family), info.at("cpu family"));
+  EXPECT_EQ(std::to_string(id.model), info.at("model"));
+  if (info.count("stepping")) {
+    EXPECT_EQ(std::to_string(id.stepping), info.at("stepping"));
+  }
+  if (info.count("model name")) {
+    EXPECT_EQ(id.brand, info.at("model name"));
+  }
+  const std::string& flags = info.at("flags");
+  EXPECT_EQ(id.avx2, has_flag(flags, "avx2"));
+  EXPECT_EQ(id.fma, has_flag(flags, "fma"));
+  EXPECT_EQ(id.avx512f, has_flag(flags, "avx512f"));
+  HostProbeOptions o;  // small and quick: only the identity is checked here
+  o.fma_seconds = 0.01;
+  o.read_bytes = std::size_t{1} << 20;
+  o.chase_bytes = std::size_t{64} << 10;
+  o.chase_loads = 1024;
+  Result<HostProbe> r = probe_host(o);
+  ASSERT_TRUE(r.ok()) << r.status().to_string();
+  EXPECT_EQ(r->cpu.vendor, id.vendor);
+  EXPECT_EQ(r->cpu.family, id.family);
+#endif
 }
 
 }  // namespace

@@ -203,7 +203,12 @@ class BenchCommand final : public cli::Command {
     FRO_ASSIGN_OR_RETURN(nlohmann::json out, compute_cases());
     if (before) {
       FRO_ASSIGN_OR_RETURN(const HostProbe after, probe_host());
-      out["host"] = {{"before", host_json(*before)}, {"after", host_json(after)}};
+      const CpuIdentity& cpu = before->cpu;
+      out["host"] = {{"cpu",
+                      {{"vendor", cpu.vendor}, {"brand", cpu.brand}, {"family", cpu.family}, {"model", cpu.model},
+                       {"stepping", cpu.stepping}, {"avx2", cpu.avx2}, {"fma", cpu.fma}, {"avx512f", cpu.avx512f}}},
+                     {"before", host_json(*before)},
+                     {"after", host_json(after)}};
     }
     return out;
   }
@@ -527,6 +532,11 @@ class BenchCommand final : public cli::Command {
                     b["fma_gflops_one_thread"].get<double>(), b["fma_gflops_all_threads"].get<double>(), b["threads"].get<int>(),
                     b["read_gbps_one_thread"].get<double>(), b["chase_ns"].get<double>(), a["fma_gflops_one_thread"].get<double>(),
                     a["fma_gflops_all_threads"].get<double>(), a["read_gbps_one_thread"].get<double>(), a["chase_ns"].get<double>());
+      os << line;
+      const auto& cpu = j["host"]["cpu"];
+      std::snprintf(line, sizeof line, "cpu            %s family %d model %d stepping %d (%s)%s%s\n", cpu["vendor"].get<std::string>().c_str(),
+                    cpu["family"].get<int>(), cpu["model"].get<int>(), cpu["stepping"].get<int>(), cpu["brand"].get<std::string>().c_str(),
+                    cpu["avx2"].get<bool>() ? ", AVX2" : "", cpu["avx512f"].get<bool>() ? ", AVX-512F" : "");
       os << line;
     }
     return os.str();
