@@ -25,7 +25,8 @@ Status validate(const HostProbeOptions& options);
 
 // Which processor the host is, from the CPUID instruction. Why: the project's VMs come from more
 // than one processor generation (AMD family 26 where earlier sessions noted it, a slower family 25
-// on 21 Dec 2026), and the rates alone do not say which one ran a figure.
+// on 21 Dec 2026), and the rates alone do not say which one ran a figure. Under an emulator
+// (valgrind) it names the processor the emulator presents.
 struct CpuIdentity {
   std::string vendor;  // "AuthenticAMD", "GenuineIntel", ...; empty where CPUID is not available
   std::string brand;   // the processor's brand string (a VM may show a generic one)

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -36,7 +37,8 @@ TEST(HostProbe, RefusesBadOptionsNamingTheField) {
 
 // The rates are what the host gives, so only their shape is checked: finite and positive, every
 // thread at least as fast as none, and a probe that takes about the time it was given (a compiler
-// that dropped the multiply-add chains would report a rate near infinity in no time).
+// that dropped the multiply-add chains would report a rate near infinity in no time). The lower
+// bounds leave room for valgrind, which runs the multiply-adds at about 0.035 GFLOP/s.
 TEST(HostProbe, MeasuresFiniteRatesInAboutTheTimeGiven) {
   HostProbeOptions o;
   o.fma_seconds = 0.02;
@@ -47,9 +49,9 @@ TEST(HostProbe, MeasuresFiniteRatesInAboutTheTimeGiven) {
   ASSERT_TRUE(r.ok()) << r.status().to_string();
   EXPECT_GE(r->threads, 1);
   EXPECT_TRUE(std::isfinite(r->fma_gflops_one_thread));
-  EXPECT_GT(r->fma_gflops_one_thread, 0.1);
+  EXPECT_GT(r->fma_gflops_one_thread, 1e-3);
   EXPECT_LT(r->fma_gflops_one_thread, 1e4);
-  EXPECT_GT(r->fma_gflops_all_threads, 0.1);
+  EXPECT_GT(r->fma_gflops_all_threads, 1e-3);
   EXPECT_TRUE(std::isfinite(r->read_gbps_one_thread));
   EXPECT_GT(r->read_gbps_one_thread, 0.01);
   // A dependent load takes at least a cycle and, even from memory on a busy host, well under 10 us.
@@ -86,6 +88,10 @@ TEST(HostProbe, NamesTheProcessorAsTheKernelDoes) {
 #if !(defined(__x86_64__) || defined(__i386__))
   GTEST_SKIP() << "CPUID is an x86 instruction";
 #else
+  // valgrind answers CPUID with the processor it emulates (an Intel core), not the host's.
+  const char* preload = std::getenv("LD_PRELOAD");
+  if (preload && std::string(preload).find("vgpreload") != std::string::npos)
+    GTEST_SKIP() << "under valgrind, CPUID names the emulated processor";
   const std::map<std::string, std::string> info = first_cpuinfo();
   if (!info.count("vendor_id") || !info.count("cpu family") || !info.count("model") || !info.count("flags"))
     GTEST_SKIP() << "no x86 /proc/cpuinfo to compare with";
