@@ -31,7 +31,7 @@ struct CpuIdentity {
   std::string vendor;  // "AuthenticAMD", "GenuineIntel", ...; empty where CPUID is not available
   std::string brand;   // the processor's brand string (a VM may show a generic one)
   int family = 0;      // display family: base family, plus the extended family when the base is 15
-  int model = 0;       // display model: with the extended model for families 6 and 15 and up
+  int model = 0;       // display model: with the extended model when the base family is 6 or 15
   int stepping = 0;
   bool avx2 = false, fma = false, avx512f = false;  // what the CPU offers and the OS has enabled
 };
@@ -47,8 +47,8 @@ struct HostProbe {
   CpuIdentity cpu;                    // the processor that ran it
 };
 
-// Runs the four measurements one after another, and names the processor. InvalidArgument for bad options (naming the
-// field); ResourceExhausted when the read buffer cannot be allocated.
+// Runs the four measurements one after another, and names the processor. InvalidArgument for bad
+// options (naming the field); ResourceExhausted when the read buffer cannot be allocated.
 Result<HostProbe> probe_host(const HostProbeOptions& options = {});
 
 }  // namespace fro
