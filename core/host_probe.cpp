@@ -70,7 +70,6 @@ CpuIdentity cpu_identity() {
     id.family = base_family == 0xf ? base_family + static_cast<int>((a >> 20) & 0xff) : base_family;
     id.model = base_family == 0x6 || base_family == 0xf ? (static_cast<int>((a >> 16) & 0xf) << 4) + base_model : base_model;
     id.stepping = static_cast<int>(a & 0xf);
-    id.fma = (leaf1_c >> 12) & 1;
   }
   // AVX2 and AVX-512 count only where the OS saves their registers (XCR0), as the kernel's flags do.
   const bool osxsave = (leaf1_c >> 27) & 1;
@@ -81,7 +80,7 @@ CpuIdentity cpu_identity() {
     xcr0 = (static_cast<unsigned long long>(hi) << 32) | lo;
   }
   const bool ymm = (xcr0 & 0x6) == 0x6, zmm = ymm && (xcr0 & 0xe0) == 0xe0;
-  id.fma = id.fma && ymm;
+  id.fma = ymm && ((leaf1_c >> 12) & 1);
   if (max_leaf >= 7) {
     __cpuid_count(7, 0, a, b, c, d);
     id.avx2 = ymm && ((b >> 5) & 1);
