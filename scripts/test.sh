@@ -8,6 +8,10 @@
 #     tsan     TSan build of the threaded suites, every test labelled "threads" (FRO_TSAN_LABELS)
 #     fuzz     libFuzzer targets (clang; the libraries they call are instrumented too), each run for
 #              FRO_FUZZ_SECONDS (default 20) from fuzz/corpus/<name>/; a finding fails the stage
+# The sanitizer stages compile at -O1 -g1 (sanitized_flags), as the sanitizers' own documentation
+# advises: line tables are all their stack traces need, and -O2 -g took about half as long again.
+# The tsan stage builds without precompiled headers (FRO_PCH=OFF), so that a file relying on
+# them for an include it lacks fails in CI.
 # What each stage covers, its time on 2 cores and what it found:
 # docs/RELIABILITY.md, "CI stages". Each stage's build and test times are printed at the end.
 set -euo pipefail
@@ -38,6 +42,10 @@ asan_targets=${FRO_ASAN_TARGETS:-""}
 # froctl, which its process tests start).
 tsan_targets=${FRO_TSAN_TARGETS:-"test_daemon test_sim test_solver test_perf test_firmware_host_usb"}
 
+# Sanitizer builds: -O1 -g1 in place of RelWithDebInfo's -O2 -g (asserts stay off, as there).
+sanitized_flags=(-DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG"
+  "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG")
+
 summary=""
 timed() {  # label, command...: runs the command and notes its wall time for the summary
   local label=$1 start=$SECONDS; shift
@@ -54,12 +62,12 @@ for stage in $stages; do
       ;;
     asan)
       if [ "$asan_labels" = all ]; then label_args=(-LE no_sanitizer); else label_args=(-L "$asan_labels"); fi
-      timed "asan build" configure_and_build build-asan "$asan_targets" -DFRO_SANITIZE=address,undefined -DFRO_BUILD_BENCHMARKS=OFF
+      timed "asan build" configure_and_build build-asan "$asan_targets" -DFRO_SANITIZE=address,undefined -DFRO_BUILD_BENCHMARKS=OFF "${sanitized_flags[@]}"
       timed "asan tests" env -C build-asan ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
         ctest -j "$jobs" --timeout 900 "${label_args[@]}"
       ;;
     tsan)
-      timed "tsan build" configure_and_build build-tsan "$tsan_targets" -DFRO_SANITIZE=thread -DFRO_BUILD_BENCHMARKS=OFF
+      timed "tsan build" configure_and_build build-tsan "$tsan_targets" -DFRO_SANITIZE=thread -DFRO_BUILD_BENCHMARKS=OFF -DFRO_PCH=OFF "${sanitized_flags[@]}"
       # Threaded tests only (label "threads"). OMP_THREAD_LIMIT=1: libgomp is not instrumented, so TSan
       # cannot see how it orders a parallel region's threads and reports every multi-threaded region
       # as racing (seen in sim/render.cpp and the stream's align stage); OpenMP regions therefore run
@@ -74,7 +82,7 @@ for stage in $stages; do
       # (fuzz/CMakeLists.txt).
       fuzzers=$(cd fuzz && ls *_fuzz.cpp | sed 's/_fuzz.cpp$//; s/^/fuzz_/')
       timed "fuzz build" configure_and_build build-fuzz "$fuzzers" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_C_COMPILER=clang \
-        -DFRO_BUILD_FUZZERS=ON -DFRO_BUILD_TESTS=OFF -DFRO_BUILD_BENCHMARKS=OFF -DFRO_SANITIZE=fuzzer-no-link,address,undefined
+        -DFRO_BUILD_FUZZERS=ON -DFRO_BUILD_TESTS=OFF -DFRO_BUILD_BENCHMARKS=OFF -DFRO_SANITIZE=fuzzer-no-link,address,undefined "${sanitized_flags[@]}"
       timed "fuzz runs" bash scripts/run-fuzzers.sh build-fuzz "$fuzz_seconds"
       ;;
     *) echo "unknown stage '$stage'" >&2; exit 2 ;;
