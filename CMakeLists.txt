@@ -16,7 +16,6 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 include(cmake/FroOptions.cmake)
 include(cmake/FroDependencies.cmake)
 include(cmake/FroModule.cmake)
-include(cmake/FroPrecompiledHeaders.cmake)
 
 enable_testing()
 
@@ -45,6 +44,3 @@ endif()
 if(FRO_BUILD_FUZZERS AND EXISTS ${PROJECT_SOURCE_DIR}/fuzz/CMakeLists.txt)
   add_subdirectory(fuzz)
 endif()
-
-# After every target: each reuses the precompiled third-party headers of its group (FRO_PCH).
-fro_precompile_headers()
