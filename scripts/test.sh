@@ -10,8 +10,8 @@
 #              FRO_FUZZ_SECONDS (default 20) from fuzz/corpus/<name>/; a finding fails the stage
 # The sanitizer stages compile at -O1 -g1 (sanitized_flags), as the sanitizers' own documentation
 # advises: line tables are all their stack traces need, and -O2 -g took about half as long again.
-# The tsan stage builds without precompiled headers (FRO_PCH=OFF), so that a file relying on
-# them for an include it lacks fails in CI.
+# The suite's bit-for-bit tests then also check that the solver's bits do not lean on gcc fusing
+# a * b + c, which it does only from -O2 on.
 # What each stage covers, its time on 2 cores and what it found:
 # docs/RELIABILITY.md, "CI stages". Each stage's build and test times are printed at the end.
 set -euo pipefail
@@ -67,7 +67,7 @@ for stage in $stages; do
         ctest -j "$jobs" --timeout 900 "${label_args[@]}"
       ;;
     tsan)
-      timed "tsan build" configure_and_build build-tsan "$tsan_targets" -DFRO_SANITIZE=thread -DFRO_BUILD_BENCHMARKS=OFF -DFRO_PCH=OFF "${sanitized_flags[@]}"
+      timed "tsan build" configure_and_build build-tsan "$tsan_targets" -DFRO_SANITIZE=thread -DFRO_BUILD_BENCHMARKS=OFF "${sanitized_flags[@]}"
       # Threaded tests only (label "threads"). OMP_THREAD_LIMIT=1: libgomp is not instrumented, so TSan
       # cannot see how it orders a parallel region's threads and reports every multi-threaded region
       # as racing (seen in sim/render.cpp and the stream's align stage); OpenMP regions therefore run

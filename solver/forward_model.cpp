@@ -1690,11 +1690,14 @@ class FastModel final : public ForwardModel {
   // vector's width past that, where the 3-channel warp's 4-float loads end.
   static size_t scratch_image_floats(const LayerGeometry& lg, int C) { return lg.padded() * C + (C > 1 ? 4 : 0); }
 
+  // The multiply-adds are written out as std::fma, the operation of the vector paths (sample8,
+  // sample3), so that a row gets the same bits whichever path computes it at any optimisation
+  // level: gcc fuses a * b + c by itself only from -O2 on (the sanitizer builds at -O1 showed it).
   static float sample(const float* img, std::int32_t index, std::int32_t sx, std::int32_t sy, float fx, float fy) {
     const float* p = img + index;
-    const float top = p[0] + fx * (p[sx] - p[0]);
-    const float bot = p[sy] + fx * (p[sy + sx] - p[sy]);
-    return top + fy * (bot - top);
+    const float top = std::fma(fx, p[sx] - p[0], p[0]);
+    const float bot = std::fma(fx, p[sy + sx] - p[sy], p[sy]);
+    return std::fma(fy, bot - top, top);
   }
 #ifdef __AVX2__
   // sample() for 8 consecutive taps, with the same operations (fused multiply-adds) lane by lane.
@@ -1866,21 +1869,21 @@ class FastModel final : public ForwardModel {
       const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
       float* p = img + static_cast<std::int64_t>(idx[r]) * kC;
       const float* value = yv + r * kC;
-      for (int c = 0; c < kC; ++c) {
-        p[c] += w00 * value[c];
-        p[sxc + c] += w01 * value[c];
-        p[syc + c] += w10 * value[c];
-        p[syc + sxc + c] += w11 * value[c];
+      for (int c = 0; c < kC; ++c) {  // fused, as splat_family3 (see sample())
+        p[c] = std::fma(w00, value[c], p[c]);
+        p[sxc + c] = std::fma(w01, value[c], p[sxc + c]);
+        p[syc + c] = std::fma(w10, value[c], p[syc + c]);
+        p[syc + sxc + c] = std::fma(w11, value[c], p[syc + sxc + c]);
       }
     }
   }
   static void splat(float* img, std::int32_t index, std::int32_t sx, std::int32_t sy, float fx, float fy, float value) {
     float* p = img + index;
     const float w00 = (1 - fx) * (1 - fy), w01 = fx * (1 - fy), w10 = (1 - fx) * fy, w11 = fx * fy;
-    p[0] += w00 * value;
-    p[sx] += w01 * value;
-    p[sy] += w10 * value;
-    p[sy + sx] += w11 * value;
+    p[0] = std::fma(w00, value, p[0]);  // fused, as splat_view_channels
+    p[sx] = std::fma(w01, value, p[sx]);
+    p[sy] = std::fma(w10, value, p[sy]);
+    p[sy + sx] = std::fma(w11, value, p[sy + sx]);
   }
 
   // One row of a correlation over one column span: out(c) (=, or += when `accumulate`)
