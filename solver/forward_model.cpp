@@ -1177,14 +1177,7 @@ class FastModel final : public ForwardModel {
       const std::int32_t i = idx[r];
       const float tx = fx[r], ty = fy[r];
       const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
-      for (size_t k = 0; k < nv; ++k) {
-        float* p = ims[k] + i;
-        const float value = yvs[k][r];
-        p[0] += w00 * value;
-        p[sx] += w01 * value;
-        p[sy] += w10 * value;
-        p[sy + sx] += w11 * value;
-      }
+      for (size_t k = 0; k < nv; ++k) splat_weighted(ims[k] + i, sx, sy, w00, w01, w10, w11, yvs[k][r]);
     }
   }
 
@@ -1877,13 +1870,16 @@ class FastModel final : public ForwardModel {
       }
     }
   }
-  static void splat(float* img, std::int32_t index, std::int32_t sx, std::int32_t sy, float fx, float fy, float value) {
-    float* p = img + index;
-    const float w00 = (1 - fx) * (1 - fy), w01 = fx * (1 - fy), w10 = (1 - fx) * fy, w11 = fx * fy;
-    p[0] = std::fma(w00, value, p[0]);  // fused, as splat_view_channels
+  // One value into a tap's four pixels with its weights: fused, as splat_view_channels (see sample()).
+  static void splat_weighted(float* p, std::int32_t sx, std::int32_t sy, float w00, float w01, float w10, float w11, float value) {
+    p[0] = std::fma(w00, value, p[0]);
     p[sx] = std::fma(w01, value, p[sx]);
     p[sy] = std::fma(w10, value, p[sy]);
     p[sy + sx] = std::fma(w11, value, p[sy + sx]);
+  }
+  static void splat(float* img, std::int32_t index, std::int32_t sx, std::int32_t sy, float fx, float fy, float value) {
+    const float w00 = (1 - fx) * (1 - fy), w01 = fx * (1 - fy), w10 = (1 - fx) * fy, w11 = fx * fy;
+    splat_weighted(img + index, sx, sy, w00, w01, w10, w11, value);
   }
 
   // One row of a correlation over one column span: out(c) (=, or += when `accumulate`)
