@@ -1,6 +1,7 @@
 #include "core/host_probe.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -15,6 +16,7 @@
 #if defined(__x86_64__) || defined(__i386__)
 #include <cpuid.h>
 #endif
+#include <omp.h>
 
 namespace fro {
 namespace {
@@ -113,7 +115,17 @@ Status validate(const HostProbeOptions& o) {
   if (o.chase_bytes < (std::size_t{64} << 10))
     return InvalidArgument("host probe: chase_bytes must be at least 64 KiB, got " + std::to_string(o.chase_bytes));
   if (o.chase_loads < 1024) return InvalidArgument("host probe: chase_loads must be >= 1024, got " + std::to_string(o.chase_loads));
+  if (o.parallel_regions < 1)
+    return InvalidArgument("host probe: parallel_regions must be >= 1, got " + std::to_string(o.parallel_regions));
   return Status::Ok();
+}
+
+OpenMpWaitSettings openmp_wait_settings() {
+  auto env = [](const char* name) {
+    const char* v = std::getenv(name);
+    return v ? std::string(v) : std::string();
+  };
+  return {env("OMP_WAIT_POLICY"), env("GOMP_SPINCOUNT")};
 }
 
 Result<HostProbe> probe_host(const HostProbeOptions& o) {
@@ -175,6 +187,19 @@ Result<HostProbe> probe_host(const HostProbeOptions& o) {
   p.chase_ns = seconds_since(tc) / static_cast<double>(o.chase_loads) * 1e9;
   volatile std::uint32_t end = at;
   (void)end;
+  // Fork-joins: one region first, so that the team's threads exist before the timing starts.
+  p.parallel_threads = omp_get_max_threads();
+  std::vector<int> arrived(static_cast<size_t>(p.parallel_threads), 0);
+  auto region = [&arrived] {
+#pragma omp parallel
+    arrived[static_cast<size_t>(omp_get_thread_num())] += 1;  // each thread its own slot: no race
+  };
+  region();
+  const auto tp = Clock::now();
+  for (int k = 0; k < o.parallel_regions; ++k) region();
+  p.parallel_region_us = seconds_since(tp) / o.parallel_regions * 1e6;
+  p.openmp = openmp_wait_settings();
+
   p.cpu = cpu_identity();
   p.seconds = seconds_since(t0);
   return p;

@@ -20,6 +20,7 @@ struct HostProbeOptions {
   // the solver's per-frame working set, which a quiet host keeps in its shared last-level cache.
   std::size_t chase_bytes = std::size_t{16} << 20;
   std::size_t chase_loads = std::size_t{1} << 22;  // loads timed, >= 1024
+  int parallel_regions = 1000;  // empty OpenMP parallel regions timed back to back, >= 1
 };
 Status validate(const HostProbeOptions& options);
 
@@ -37,17 +38,33 @@ struct CpuIdentity {
 };
 CpuIdentity cpu_identity();
 
+// How the OpenMP runtime's threads wait, as the environment sets it: libgomp reads these variables
+// once, when it loads, so they name the setting of the whole run. Empty where a variable is unset.
+struct OpenMpWaitSettings {
+  std::string wait_policy;  // OMP_WAIT_POLICY: "passive" sleeps at once, "active" spins
+  std::string spin_count;   // GOMP_SPINCOUNT: how long a thread spins before it sleeps
+};
+OpenMpWaitSettings openmp_wait_settings();
+
 struct HostProbe {
   double fma_gflops_one_thread = 0;   // single-precision FLOP/s (a multiply-add counts 2) / 1e9
   double fma_gflops_all_threads = 0;  // the same, summed over `threads` threads running at once
   int threads = 0;                    // std::thread::hardware_concurrency()
   double read_gbps_one_thread = 0;    // bytes read per second / 1e9, one thread
   double chase_ns = 0;                // mean time of one dependent load over chase_bytes
+  // The mean wall time of one empty OpenMP parallel region of the default team, timed back to back:
+  // what each of a frame's fork-joins costs before any work. Why: with OMP_WAIT_POLICY=passive the
+  // family-25 VM of 21 Dec 2026 took about 100 us a region (its guest halt-polling is off, so waking
+  // a sleeping vCPU goes through the hypervisor), where earlier VMs took 13-16 us; a realtime frame
+  // forks about 55 times (docs/PERFORMANCE.md, "Session 20").
+  double parallel_region_us = 0;
+  int parallel_threads = 0;           // the team's size, omp_get_max_threads()
+  OpenMpWaitSettings openmp;
   double seconds = 0;                 // what the probe took, allocation included
   CpuIdentity cpu;                    // the processor that ran it
 };
 
-// Runs the four measurements one after another, and names the processor. InvalidArgument for bad
+// Runs the five measurements one after another, and names the processor. InvalidArgument for bad
 // options (naming the field); ResourceExhausted when the read buffer cannot be allocated.
 Result<HostProbe> probe_host(const HostProbeOptions& options = {});
 

@@ -33,6 +33,9 @@ TEST(HostProbe, RefusesBadOptionsNamingTheField) {
   o = {};
   o.chase_loads = 10;
   EXPECT_NE(validate(o).message().find("chase_loads"), std::string::npos);
+  o = {};
+  o.parallel_regions = 0;
+  EXPECT_NE(validate(o).message().find("parallel_regions"), std::string::npos);
 }
 
 // The rates are what the host gives, so only their shape is checked: finite and positive, every
@@ -58,6 +61,29 @@ TEST(HostProbe, MeasuresFiniteRatesInAboutTheTimeGiven) {
   EXPECT_GT(r->chase_ns, 0.1);
   EXPECT_LT(r->chase_ns, 1e4);
   EXPECT_GE(r->seconds, 2 * o.fma_seconds);
+  // A fork-join takes more than a nanosecond and, even with a sleeping vCPU woken through the
+  // hypervisor (about 100 us) or under valgrind, well under 100 ms.
+  EXPECT_GE(r->parallel_threads, 1);
+  EXPECT_GT(r->parallel_region_us, 1e-3);
+  EXPECT_LT(r->parallel_region_us, 1e5);
+}
+
+// The wait settings are the environment's, read at the probe: set, they come back verbatim; unset,
+// empty. (libgomp read them when it loaded; this checks the report, not the runtime.)
+TEST(HostProbe, ReportsTheOpenMpWaitSettingsOfTheEnvironment) {
+  const char* policy = std::getenv("OMP_WAIT_POLICY");
+  const char* spin = std::getenv("GOMP_SPINCOUNT");
+  const std::string saved_policy = policy ? policy : "", saved_spin = spin ? spin : "";
+  setenv("OMP_WAIT_POLICY", "passive", 1);
+  unsetenv("GOMP_SPINCOUNT");
+  OpenMpWaitSettings w = openmp_wait_settings();
+  EXPECT_EQ(w.wait_policy, "passive");
+  EXPECT_EQ(w.spin_count, "");
+  setenv("GOMP_SPINCOUNT", "100000", 1);
+  w = openmp_wait_settings();
+  EXPECT_EQ(w.spin_count, "100000");
+  if (policy) setenv("OMP_WAIT_POLICY", saved_policy.c_str(), 1); else unsetenv("OMP_WAIT_POLICY");
+  if (spin) setenv("GOMP_SPINCOUNT", saved_spin.c_str(), 1); else unsetenv("GOMP_SPINCOUNT");
 }
 
 // The first processor's "key : value" lines of /proc/cpuinfo; empty where there is none.

@@ -191,7 +191,7 @@ class BenchCommand final : public cli::Command {
   static nlohmann::json host_json(const HostProbe& p) {
     return {{"fma_gflops_one_thread", p.fma_gflops_one_thread}, {"fma_gflops_all_threads", p.fma_gflops_all_threads},
             {"threads", p.threads}, {"read_gbps_one_thread", p.read_gbps_one_thread}, {"chase_ns", p.chase_ns},
-            {"probe_s", p.seconds}};
+            {"parallel_region_us", p.parallel_region_us}, {"probe_s", p.seconds}};
   }
 
   // The cases, with the host's state before and after them (core/host_probe.h says why).
@@ -207,6 +207,10 @@ class BenchCommand final : public cli::Command {
       out["host"] = {{"cpu",
                       {{"vendor", cpu.vendor}, {"brand", cpu.brand}, {"family", cpu.family}, {"model", cpu.model},
                        {"stepping", cpu.stepping}, {"avx2", cpu.avx2}, {"fma", cpu.fma}, {"avx512f", cpu.avx512f}}},
+                     {"openmp",
+                      {{"threads", before->parallel_threads},
+                       {"wait_policy", before->openmp.wait_policy.empty() ? nlohmann::json() : nlohmann::json(before->openmp.wait_policy)},
+                       {"spin_count", before->openmp.spin_count.empty() ? nlohmann::json() : nlohmann::json(before->openmp.spin_count)}}},
                      {"before", host_json(*before)},
                      {"after", host_json(after)}};
     }
@@ -537,6 +541,12 @@ class BenchCommand final : public cli::Command {
       std::snprintf(line, sizeof line, "cpu            %s family %d model %d stepping %d (%s)%s%s\n", cpu["vendor"].get<std::string>().c_str(),
                     cpu["family"].get<int>(), cpu["model"].get<int>(), cpu["stepping"].get<int>(), cpu["brand"].get<std::string>().c_str(),
                     cpu["avx2"].get<bool>() ? ", AVX2" : "", cpu["avx512f"].get<bool>() ? ", AVX-512F" : "");
+      os << line;
+      const auto& omp = j["host"]["openmp"];
+      auto setting = [](const nlohmann::json& v) { return v.is_null() ? std::string("unset") : v.get<std::string>(); };
+      std::snprintf(line, sizeof line, "openmp         %d threads, OMP_WAIT_POLICY %s, GOMP_SPINCOUNT %s: a parallel region %.1f us (after: %.1f)\n",
+                    omp["threads"].get<int>(), setting(omp["wait_policy"]).c_str(), setting(omp["spin_count"]).c_str(),
+                    b["parallel_region_us"].get<double>(), a["parallel_region_us"].get<double>());
       os << line;
     }
     return os.str();
