@@ -55,8 +55,8 @@ struct HostProbe {
   // The mean wall time of one empty OpenMP parallel region of the default team, timed back to back:
   // what each of a frame's fork-joins costs before any work. Why: with OMP_WAIT_POLICY=passive the
   // family-25 VM of 21 Dec 2026 took about 100 us a region (its guest halt-polling is off, so waking
-  // a sleeping vCPU goes through the hypervisor), where earlier VMs took 13-16 us; a realtime frame
-  // forks about 55 times (docs/PERFORMANCE.md, "Session 20").
+  // a sleeping vCPU goes through the hypervisor), where earlier VMs took 13-16 us; a realtime frame's
+  // solve forks about 35 times (docs/PERFORMANCE.md, "Session 20").
   double parallel_region_us = 0;
   int parallel_threads = 0;           // the team's size, omp_get_max_threads()
   OpenMpWaitSettings openmp;

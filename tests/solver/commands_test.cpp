@@ -1,4 +1,4 @@
-// The fro solve / render-retina / contrast contract: one JSON object on stdout with the issue's
+// The fro solve / render-retina / contrast / bench contract: one JSON object on stdout with the issue's
 // keys, the folder's files, and errors on stderr with a non-zero exit and nothing on stdout.
 #include <gtest/gtest.h>
 
@@ -143,6 +143,27 @@ TEST_F(CommandsTest, ErrorsGoToStderrWithNothingOnStdout) {
             &rc);
   EXPECT_EQ(rc, 1);  // resource_exhausted before any allocation
   EXPECT_TRUE(out.empty());
+}
+
+// fro bench reports the host beside its figures: the OpenMP wait settings the run had (null where
+// unset) and the fork-join's cost before and after the cases. A two-frame realtime case keeps it short.
+TEST_F(CommandsTest, BenchReportsTheOpenMpWaitSettingsAndTheForkJoin) {
+  int rc = 0;
+  const std::string out = run("env -u GOMP_SPINCOUNT OMP_WAIT_POLICY=passive " + bin_ +
+                                  " bench --case realtime --no-baseline --no-quality --targets fast --frames 2 --json",
+                              &rc);
+  ASSERT_EQ(rc, 0);
+  const nlohmann::json j = nlohmann::json::parse(out);
+  ASSERT_TRUE(j.contains("host")) << out;
+  const nlohmann::json& omp = j["host"]["openmp"];
+  EXPECT_EQ(omp["wait_policy"], "passive");
+  EXPECT_TRUE(omp["spin_count"].is_null());
+  EXPECT_GE(omp["threads"].get<int>(), 1);
+  for (const char* when : {"before", "after"}) {
+    const double us = j["host"][when]["parallel_region_us"].get<double>();
+    EXPECT_GT(us, 0) << when;
+    EXPECT_LT(us, 1e5) << when;
+  }
 }
 
 }  // namespace

@@ -194,6 +194,9 @@ class BenchCommand final : public cli::Command {
             {"parallel_region_us", p.parallel_region_us}, {"probe_s", p.seconds}};
   }
 
+  // An environment variable's value as the report gives it: null where it is unset (or empty).
+  static nlohmann::json string_or_null(const std::string& s) { return s.empty() ? nlohmann::json() : nlohmann::json(s); }
+
   // The cases, with the host's state before and after them (core/host_probe.h says why).
   Result<nlohmann::json> compute() {
     std::optional<HostProbe> before;
@@ -209,8 +212,8 @@ class BenchCommand final : public cli::Command {
                        {"stepping", cpu.stepping}, {"avx2", cpu.avx2}, {"fma", cpu.fma}, {"avx512f", cpu.avx512f}}},
                      {"openmp",
                       {{"threads", before->parallel_threads},
-                       {"wait_policy", before->openmp.wait_policy.empty() ? nlohmann::json() : nlohmann::json(before->openmp.wait_policy)},
-                       {"spin_count", before->openmp.spin_count.empty() ? nlohmann::json() : nlohmann::json(before->openmp.spin_count)}}},
+                       {"wait_policy", string_or_null(before->openmp.wait_policy)},
+                       {"spin_count", string_or_null(before->openmp.spin_count)}}},
                      {"before", host_json(*before)},
                      {"after", host_json(after)}};
     }
