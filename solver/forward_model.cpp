@@ -1862,16 +1862,12 @@ class FastModel final : public ForwardModel {
       const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
       float* p = img + static_cast<std::int64_t>(idx[r]) * kC;
       const float* value = yv + r * kC;
-      for (int c = 0; c < kC; ++c) {  // fused, as splat_family3 (see sample())
-        p[c] = std::fma(w00, value[c], p[c]);
-        p[sxc + c] = std::fma(w01, value[c], p[sxc + c]);
-        p[syc + c] = std::fma(w10, value[c], p[syc + c]);
-        p[syc + sxc + c] = std::fma(w11, value[c], p[syc + sxc + c]);
-      }
+      for (int c = 0; c < kC; ++c) splat_weighted(p + c, sxc, syc, w00, w01, w10, w11, value[c]);
     }
   }
-  // One value into a tap's four pixels with its weights: fused, as splat_view_channels (see sample()).
-  static void splat_weighted(float* p, std::int32_t sx, std::int32_t sy, float w00, float w01, float w10, float w11, float value) {
+  // One value into a tap's four pixels with its weights (neighbours sx and sy floats away), fused as
+  // the vector splats are (see sample()): the one-channel and interleaved scalar splats all take it.
+  static void splat_weighted(float* p, std::int64_t sx, std::int64_t sy, float w00, float w01, float w10, float w11, float value) {
     p[0] = std::fma(w00, value, p[0]);
     p[sx] = std::fma(w01, value, p[sx]);
     p[sy] = std::fma(w10, value, p[sy]);
