@@ -914,34 +914,21 @@ class FastModel final : public ForwardModel {
     blk->kept_rows_total = blk->row_count();
     blk->column_runs.resize(static_cast<size_t>(L));
     blk->column_runs_from.resize(static_cast<size_t>(L));
+    if (gather_layout_) blk->gather_runs.resize(static_cast<size_t>(L)), blk->gather_runs_from.resize(static_cast<size_t>(L));
     for (std::int64_t j = 0; j < L; ++j) {
-      std::vector<RowSpan>& runs = blk->column_runs[static_cast<size_t>(j)];
-      std::vector<std::int32_t>& from = blk->column_runs_from[static_cast<size_t>(j)];
-      from.assign(static_cast<size_t>(layers_[j].height) + 1, 0);
+      const std::vector<RowSpan>& runs = blk->column_runs[static_cast<size_t>(j)];
+      const std::vector<std::int32_t>& from = blk->column_runs_from[static_cast<size_t>(j)];
+      mask_runs(columns[j], &blk->column_runs[static_cast<size_t>(j)], &blk->column_runs_from[static_cast<size_t>(j)]);
+      if (gather_layout_) mask_runs(seers[j], &blk->gather_runs[static_cast<size_t>(j)], &blk->gather_runs_from[static_cast<size_t>(j)]);
       for (int row = 0; row < layers_[j].height; ++row) {
         const std::int64_t base = layer_offset(static_cast<int>(j)) + static_cast<std::int64_t>(row) * layers_[j].width;
-        for_each_run(columns[j].ptr<std::uint8_t>(row), layers_[j].width, [&](int a, int b) {
-          const std::int64_t lo = base + a, hi = base + b + 1;
+        for (std::int32_t k = from[static_cast<size_t>(row)]; k < from[static_cast<size_t>(row) + 1]; ++k) {
+          const std::int64_t lo = base + runs[static_cast<size_t>(k)].lo, hi = base + runs[static_cast<size_t>(k)].hi + 1;
           if (!blk->columns.empty() && blk->columns.back().end == lo) blk->columns.back().end = hi;
           else blk->columns.push_back({lo, hi});
-          runs.push_back({a, b});
-        });
-        from[static_cast<size_t>(row) + 1] = static_cast<std::int32_t>(runs.size());
+        }
         // The correlation's items: the layer rows that hold block columns.
         if (from[static_cast<size_t>(row) + 1] > from[static_cast<size_t>(row)]) blk->out_items.push_back({static_cast<int>(j), row});
-      }
-    }
-    if (gather_layout_) {
-      blk->gather_runs.resize(static_cast<size_t>(L));
-      blk->gather_runs_from.resize(static_cast<size_t>(L));
-      for (std::int64_t j = 0; j < L; ++j) {
-        std::vector<RowSpan>& runs = blk->gather_runs[static_cast<size_t>(j)];
-        std::vector<std::int32_t>& from = blk->gather_runs_from[static_cast<size_t>(j)];
-        from.assign(static_cast<size_t>(layers_[j].height) + 1, 0);
-        for (int row = 0; row < layers_[j].height; ++row) {
-          for_each_run(seers[j].ptr<std::uint8_t>(row), layers_[j].width, [&](int a, int b) { runs.push_back({a, b}); });
-          from[static_cast<size_t>(row) + 1] = static_cast<std::int32_t>(runs.size());
-        }
       }
     }
     return std::unique_ptr<ProblemBlock>(std::move(blk));
@@ -1485,15 +1472,19 @@ class FastModel final : public ForwardModel {
   struct RowSpan {
     int lo = 1, hi = 0;  // inclusive columns; lo > hi: empty
   };
-  // Calls f(first, last) for each run of 1s in a row of a 0/1 mask (columns, inclusive), found a
-  // run at a time: the block's masks are mostly long runs of 0 or 1.
-  template <class F>
-  static void for_each_run(const std::uint8_t* m, int width, F&& f) {
-    const std::uint8_t* end = m + width;
-    for (const std::uint8_t* a = std::find(m, end, std::uint8_t{1}); a != end;) {
-      const std::uint8_t* b = std::find(a, end, std::uint8_t{0});
-      f(static_cast<int>(a - m), static_cast<int>(b - m) - 1);
-      a = std::find(b, end, std::uint8_t{1});
+  // A 0/1 mask's runs of 1s, row by row: row r's are (*runs)[(*from)[r], (*from)[r + 1]), found a
+  // run at a time (the block's masks are mostly long runs of 0 or 1).
+  static void mask_runs(const cv::Mat& mask, std::vector<RowSpan>* runs, std::vector<std::int32_t>* from) {
+    runs->clear();
+    from->assign(static_cast<size_t>(mask.rows) + 1, 0);
+    for (int row = 0; row < mask.rows; ++row) {
+      const std::uint8_t *m = mask.ptr<std::uint8_t>(row), *end = m + mask.cols;
+      for (const std::uint8_t* a = std::find(m, end, std::uint8_t{1}); a != end;) {
+        const std::uint8_t* b = std::find(a, end, std::uint8_t{0});
+        runs->push_back({static_cast<int>(a - m), static_cast<int>(b - m) - 1});
+        a = std::find(b, end, std::uint8_t{1});
+      }
+      (*from)[static_cast<size_t>(row) + 1] = static_cast<std::int32_t>(runs->size());
     }
   }
   // One unit of parallel work: apply: a target (group * L + layer) and a row of it, or row -1 for
