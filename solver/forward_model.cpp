@@ -916,10 +916,11 @@ class FastModel final : public ForwardModel {
     blk->column_runs_from.resize(static_cast<size_t>(L));
     if (gather_layout_) blk->gather_runs.resize(static_cast<size_t>(L)), blk->gather_runs_from.resize(static_cast<size_t>(L));
     for (std::int64_t j = 0; j < L; ++j) {
-      const std::vector<RowSpan>& runs = blk->column_runs[static_cast<size_t>(j)];
-      const std::vector<std::int32_t>& from = blk->column_runs_from[static_cast<size_t>(j)];
       mask_runs(columns[j], &blk->column_runs[static_cast<size_t>(j)], &blk->column_runs_from[static_cast<size_t>(j)]);
       if (gather_layout_) mask_runs(seers[j], &blk->gather_runs[static_cast<size_t>(j)], &blk->gather_runs_from[static_cast<size_t>(j)]);
+      // The block's columns as ranges of x, and the correlation's items, from the column runs.
+      const std::vector<RowSpan>& runs = blk->column_runs[static_cast<size_t>(j)];
+      const std::vector<std::int32_t>& from = blk->column_runs_from[static_cast<size_t>(j)];
       for (int row = 0; row < layers_[j].height; ++row) {
         const std::int64_t base = layer_offset(static_cast<int>(j)) + static_cast<std::int64_t>(row) * layers_[j].width;
         for (std::int32_t k = from[static_cast<size_t>(row)]; k < from[static_cast<size_t>(row) + 1]; ++k) {
