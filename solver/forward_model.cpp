@@ -7,6 +7,7 @@
 #endif
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -833,10 +834,6 @@ class FastModel final : public ForwardModel {
     // 3. What the rows' warps read, per (group, layer): the families' taps, into the groups of their views.
     blk->read.assign(G * L, {});
     for (size_t t = 0; t < G * L; ++t) blk->read[t].assign(static_cast<size_t>(layers_[t % L].height), RowSpan{});
-    auto widen = [](RowSpan& s, int lo, int hi) {
-      if (s.lo > s.hi) s.lo = lo, s.hi = hi;
-      else s.lo = std::min(s.lo, lo), s.hi = std::max(s.hi, hi);
-    };
     // Per (family, layer), side by side: the layer pixels its rows' taps read (a tap reads its pixel,
     // the right neighbour and the two below), then into the groups of the family's views, in order.
     std::vector<std::vector<RowSpan>> family_reads(F * static_cast<size_t>(L));
@@ -853,8 +850,8 @@ class FastModel final : public ForwardModel {
           const std::int32_t i = taps[r];
           if (i == lg.zero_index) continue;
           const int row = i / lg.width, col = i - row * lg.width;
-          widen(fam[static_cast<size_t>(row)], col, col + dx);
-          if (lg.step_y) widen(fam[static_cast<size_t>(row) + 1], col, col + dx);
+          fam[static_cast<size_t>(row)].widen(col, col + dx);
+          if (lg.step_y) fam[static_cast<size_t>(row) + 1].widen(col, col + dx);
         }
     }
     for (size_t f = 0; f < F; ++f)
@@ -863,7 +860,7 @@ class FastModel final : public ForwardModel {
         for (int v : families_[f]) {
           std::vector<RowSpan>& sp = blk->read[static_cast<size_t>(view_group_[v] * L + j)];
           for (size_t row = 0; row < fam.size(); ++row)
-            if (fam[row].lo <= fam[row].hi) widen(sp[row], fam[row].lo, fam[row].hi);
+            if (fam[row].lo <= fam[row].hi) sp[row].widen(fam[row].lo, fam[row].hi);
         }
       }
     // 4. The splat images' cleared region (the reads of every group), per layer, and where each
@@ -877,7 +874,7 @@ class FastModel final : public ForwardModel {
       for (size_t g = 0; g < G; ++g)
         for (int row = 0; row < lg.height; ++row) {
           const RowSpan s = blk->read[g * L + j][static_cast<size_t>(row)];
-          if (s.lo <= s.hi) widen(reads[static_cast<size_t>(row)], s.lo, s.hi);
+          if (s.lo <= s.hi) reads[static_cast<size_t>(row)].widen(s.lo, s.hi);
         }
       // Each group's own output: where its flipped kernel reaches its reads (as adjoint_out_ for the
       // full product), so a focus with a small kernel does not correlate the whole union.
@@ -891,7 +888,7 @@ class FastModel final : public ForwardModel {
             if (sr < 0 || sr >= lg.height) continue;
             const RowSpan rs = blk->read[t][static_cast<size_t>(sr)];
             const int lo = std::max(0, rs.lo - kt.dc), hi = std::min(lg.width - 1, rs.hi - kt.dc);
-            if (rs.lo <= rs.hi && lo <= hi) widen(go[static_cast<size_t>(row)], lo, hi);
+            if (rs.lo <= rs.hi && lo <= hi) go[static_cast<size_t>(row)].widen(lo, hi);
           }
       }
     }
@@ -1181,7 +1178,7 @@ class FastModel final : public ForwardModel {
     for (std::int64_t r = 0; nv > 0 && r < n; ++r) {
       const std::int32_t i = idx[r];
       const float tx = fx[r], ty = fy[r];
-      const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
+      const auto [w00, w01, w10, w11] = bilinear_weights(tx, ty);
       for (size_t k = 0; k < nv; ++k) splat_weighted(ims[k] + i, sx, sy, w00, w01, w10, w11, yvs[k][r]);
     }
   }
@@ -1472,6 +1469,10 @@ class FastModel final : public ForwardModel {
   };
   struct RowSpan {
     int lo = 1, hi = 0;  // inclusive columns; lo > hi: empty
+    void widen(int l, int h) {  // to hold [l, h] too (l <= h)
+      if (lo > hi) lo = l, hi = h;
+      else lo = std::min(lo, l), hi = std::max(hi, h);
+    }
   };
   // A 0/1 mask's runs of 1s, row by row: row r's are (*runs)[(*from)[r], (*from)[r + 1]), found a
   // run at a time (the block's masks are mostly long runs of 0 or 1).
@@ -1685,10 +1686,6 @@ class FastModel final : public ForwardModel {
     // registers and is written when the row changes. (The stream's fast targets build a model per
     // changed plane and gaze every frame; span updates per tap and group, each waiting on the last
     // one's store, were 5 % of the realtime case.)
-    auto touch = [](RowSpan& s, int lo, int hi) {  // lo <= hi
-      if (s.lo > s.hi) s.lo = lo, s.hi = hi;
-      else s.lo = std::min(s.lo, lo), s.hi = std::max(s.hi, hi);
-    };
     std::vector<RowSpan> family_spans;
     for (size_t f = 0; f < families_.size(); ++f)
       for (size_t j = 0; j < L; ++j) {
@@ -1700,8 +1697,8 @@ class FastModel final : public ForwardModel {
         int lo = 0, hi = -1;                   // the run's columns
         auto flush = [&] {
           if (row < 0) return;
-          touch(family_spans[static_cast<size_t>(row)], lo, hi + dx);
-          touch(family_spans[static_cast<size_t>(row + dy)], lo, hi + dx);
+          family_spans[static_cast<size_t>(row)].widen(lo, hi + dx);
+          family_spans[static_cast<size_t>(row + dy)].widen(lo, hi + dx);
         };
         for (std::int64_t r = 0; r < R; ++r) {
           const std::int32_t i = idx[r];
@@ -1723,7 +1720,7 @@ class FastModel final : public ForwardModel {
           seen[g] = 1;
           std::vector<RowSpan>& sp = touched_[g * L + j];
           for (size_t k = 0; k < family_spans.size(); ++k)
-            if (family_spans[k].lo <= family_spans[k].hi) touch(sp[k], family_spans[k].lo, family_spans[k].hi);
+            if (family_spans[k].lo <= family_spans[k].hi) sp[k].widen(family_spans[k].lo, family_spans[k].hi);
         }
       }
     // Where the adjoint's correlation out(r, c) = sum_k w acc(r + dr', c + dc') (flipped offsets) can
@@ -1743,8 +1740,7 @@ class FastModel final : public ForwardModel {
           const RowSpan s = sp[static_cast<size_t>(sr)];
           const int lo = std::max(0, s.lo - kt.dc), hi = std::min(lg.width - 1, s.hi - kt.dc);
           if (s.lo > s.hi || lo > hi) continue;
-          if (o.lo > o.hi) o.lo = lo, o.hi = hi;
-          else o.lo = std::min(o.lo, lo), o.hi = std::max(o.hi, hi);
+          o.widen(lo, hi);
         }
       }
     }
@@ -1837,18 +1833,19 @@ class FastModel final : public ForwardModel {
         const std::int32_t e = next[static_cast<size_t>(pixel)]++;
         gl.row[static_cast<size_t>(e)] = row, gl.weight[static_cast<size_t>(e)] = w;
       };
+      std::vector<std::int64_t> first_view(static_cast<size_t>(F));  // the family's group-0 view's first row of y
+      for (std::int64_t f = 0; f < F; ++f)
+        for (int v : families_[static_cast<size_t>(f)])
+          if (view_group_[v] == 0) first_view[static_cast<size_t>(f)] = view_offset(v);
       for (std::int64_t b0 = 0; b0 < R; b0 += kWarpBlock)
         for (std::int64_t f = 0; f < F; ++f) {
-          std::int64_t first_view = -1;
-          for (int v : families_[static_cast<size_t>(f)])
-            if (view_group_[v] == 0) first_view = view_offset(v);
           const std::int64_t base = (f * L + j) * R;
           for (std::int64_t r = b0; r < std::min(R, b0 + kWarpBlock); ++r) {
             const std::int32_t i = tap_index_[static_cast<size_t>(base + r)];
             if (i == lg.zero_index) continue;
             const float tx = tap_fx_[static_cast<size_t>(base + r)], ty = tap_fy_[static_cast<size_t>(base + r)];
-            const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
-            const std::int32_t row = static_cast<std::int32_t>(first_view + r);
+            const auto [w00, w01, w10, w11] = bilinear_weights(tx, ty);
+            const std::int32_t row = static_cast<std::int32_t>(first_view[static_cast<size_t>(f)] + r);
             put(i, row, w00), put(i + sx, row, w01), put(i + sy, row, w10), put(i + sy + sx, row, w11);
           }
         }
@@ -1857,10 +1854,7 @@ class FastModel final : public ForwardModel {
       for (size_t g = 0; g < group_views_.size(); ++g)
         for (int row = 0; row < lg.height; ++row) {
           const RowSpan t = touched_[g * static_cast<size_t>(L) + static_cast<size_t>(j)][static_cast<size_t>(row)];
-          RowSpan& sp = gl.spans[static_cast<size_t>(row)];
-          if (t.lo > t.hi) continue;
-          if (sp.lo > sp.hi) sp = t;
-          else sp.lo = std::min(sp.lo, t.lo), sp.hi = std::max(sp.hi, t.hi);
+          if (t.lo <= t.hi) gl.spans[static_cast<size_t>(row)].widen(t.lo, t.hi);
         }
     }
   }
@@ -2108,11 +2102,16 @@ class FastModel final : public ForwardModel {
     const std::int64_t sxc = static_cast<std::int64_t>(sx) * kC, syc = static_cast<std::int64_t>(sy) * kC;
     for (std::int64_t r = 0; r < R; ++r) {
       const float tx = fx[r], ty = fy[r];
-      const float w00 = (1 - tx) * (1 - ty), w01 = tx * (1 - ty), w10 = (1 - tx) * ty, w11 = tx * ty;
+      const auto [w00, w01, w10, w11] = bilinear_weights(tx, ty);
       float* p = img + static_cast<std::int64_t>(idx[r]) * kC;
       const float* value = yv + r * kC;
       for (int c = 0; c < kC; ++c) splat_weighted(p + c, sxc, syc, w00, w01, w10, w11, value[c]);
     }
+  }
+  // A tap's four weights (its pixel, the right, the lower and the lower right neighbour): one
+  // expression for every splat and the gather lists, whose bits lean on their being the same.
+  static std::array<float, 4> bilinear_weights(float tx, float ty) {
+    return {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
   }
   // One value into a tap's four pixels with its weights (neighbours sx and sy floats away), fused as
   // the vector splats are (see sample()): the one-channel and interleaved scalar splats all take it.
@@ -2123,7 +2122,7 @@ class FastModel final : public ForwardModel {
     p[sy + sx] = std::fma(w11, value, p[sy + sx]);
   }
   static void splat(float* img, std::int32_t index, std::int32_t sx, std::int32_t sy, float fx, float fy, float value) {
-    const float w00 = (1 - fx) * (1 - fy), w01 = fx * (1 - fy), w10 = (1 - fx) * fy, w11 = fx * fy;
+    const auto [w00, w01, w10, w11] = bilinear_weights(fx, fy);
     splat_weighted(img + index, sx, sy, w00, w01, w10, w11, value);
   }
 
