@@ -15,7 +15,6 @@
 #include <memory>
 #include <mutex>
 #include <new>
-#include <utility>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -637,8 +636,7 @@ inline Vec8 broadcast8(float w) { return Vec8{} + w; }
 
 // The fast model: B_{j,g} = K_{j,g} * x_j (a disk blur, the pupil samples' footprint at gaze 0,
 // per layer and focus group), then per view and layer a bilinear warp of B along the chief ray
-// (pupil centre sample; exact for that ray). Adjoint: splat (or the same sums gathered per layer
-// pixel, adjoint_gathered), then correlate with the flipped kernel.
+// (pupil centre sample; exact for that ray). Adjoint: splat, then correlate with the flipped kernel.
 //
 // Where the time goes and why it is laid out so (docs/PERFORMANCE.md, "Fast model kernels"):
 // - A view's kept rows (the fovea under step weights) read a small part of each blurred layer, so
@@ -705,7 +703,6 @@ class FastModel final : public ForwardModel {
       }
     build_taps();
     build_spans();
-    check_gather_layout();
     setup_seconds_ = now_s() - t0;
   }
 
@@ -716,8 +713,6 @@ class FastModel final : public ForwardModel {
     for (const auto& k : kernels_) b += k.dense.total() * 4 + k.taps.capacity() * sizeof(KernelTap);
     for (const auto& s : touched_) b += s.capacity() * sizeof(RowSpan);
     for (const auto& s : adjoint_out_) b += s.capacity() * sizeof(RowSpan);
-    // The adjoint's gather lists (built by the first adjoint; counted as if built).
-    if (gather_layout_) b += gather_list_bytes();
     // One scratch set (blurred layers and splat images per focus group).
     return b + static_cast<std::uint64_t>(group_views_.size()) * cols() * 4 * 2;
   }
@@ -744,9 +739,6 @@ class FastModel final : public ForwardModel {
   struct FloatImage;
   struct ProductPlan;
   struct RowSpan;
-  struct LayerGeometry;
-  struct GatherList;
-  using GatherFn = void (*)(const FastModel&, const GatherList&, const LayerGeometry&, int, int, int, const float*, float* const*);
   struct Scratch;
 
  public:
@@ -911,10 +903,8 @@ class FastModel final : public ForwardModel {
     blk->kept_rows_total = blk->row_count();
     blk->column_runs.resize(static_cast<size_t>(L));
     blk->column_runs_from.resize(static_cast<size_t>(L));
-    if (gather_layout_) blk->gather_runs.resize(static_cast<size_t>(L)), blk->gather_runs_from.resize(static_cast<size_t>(L));
     for (std::int64_t j = 0; j < L; ++j) {
       mask_runs(columns[j], &blk->column_runs[static_cast<size_t>(j)], &blk->column_runs_from[static_cast<size_t>(j)]);
-      if (gather_layout_) mask_runs(seers[j], &blk->gather_runs[static_cast<size_t>(j)], &blk->gather_runs_from[static_cast<size_t>(j)]);
       // The block's columns as ranges of x, and the correlation's items, from the column runs.
       const std::vector<RowSpan>& runs = blk->column_runs[static_cast<size_t>(j)];
       const std::vector<std::int32_t>& from = blk->column_runs_from[static_cast<size_t>(j)];
@@ -1289,10 +1279,8 @@ class FastModel final : public ForwardModel {
   // order, and correlates each row of the layer as soon as no later item can splat within the
   // kernels' reach of it. Why: the correlation then reads splat images the thread has just
   // written, from its cache (apply_over says why that matters on this project's hosts). The splat
-  // order is the plan's, as in the two-pass path, so both give the same bits. Where the layout
-  // allows (check_gather_layout), the splat images are gathered instead, with the same bits.
+  // order is the plan's, as in the two-pass path, so both give the same bits.
   void adjoint_in_runs(const float* y, float* x, int C, const FastBlock* blk, Scratch& sc, bool parallel) const {
-    if (gather_layout_ && (C == 1 || C == 3) && (!blk || !blk->gather_runs.empty())) return adjoint_gathered(y, x, C, blk, sc, parallel);
     const std::int64_t L = num_layers(), G = static_cast<std::int64_t>(group_views_.size());
     const ProductPlan& plan = blk ? blk->product_plan : product_plan_;
     const size_t n = plan.items.size();
@@ -1326,120 +1314,6 @@ class FastModel final : public ForwardModel {
       for (; next < lg.height; ++next) correlate_adjoint_row(static_cast<size_t>(j), next, sc, x, C, blk);
     }
   }
-  // Gathers layer j's row `row` of every group's splat image where the correlation reads it (the
-  // full product: the touched spans; a block: its gather runs).
-  void gather_row(GatherFn gather, const GatherList& gl, std::int64_t j, int row, const FastBlock* blk, const float* y,
-                  float* const* imgs) const {
-    const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
-    if (blk) {
-      const std::vector<std::int32_t>& from = blk->gather_runs_from[static_cast<size_t>(j)];
-      for (std::int32_t k = from[static_cast<size_t>(row)]; k < from[static_cast<size_t>(row) + 1]; ++k) {
-        const RowSpan run = blk->gather_runs[static_cast<size_t>(j)][static_cast<size_t>(k)];
-        gather(*this, gl, lg, row, run.lo, run.hi, y, imgs);
-      }
-    } else {
-      const RowSpan span = gl.spans[static_cast<size_t>(row)];
-      if (span.lo <= span.hi) gather(*this, gl, lg, row, span.lo, span.hi, y, imgs);
-    }
-  }
-  // adjoint_in_runs through the gather lists. The images get the splat's bits where they are read
-  // (build_gather), so x does too.
-  void adjoint_gathered(const float* y, float* x, int C, const FastBlock* blk, Scratch& sc, bool parallel) const {
-    const std::vector<GatherList>& lists = gather_lists();
-    const std::int64_t L = num_layers();
-    const int G = static_cast<int>(group_views_.size());
-    const GatherFn gather = gather_fn(C, G);
-    std::vector<float*> imgs(static_cast<size_t>(L) * kMaxGatherGroups);
-    for (std::int64_t j = 0; j < L; ++j)
-      for (int g = 0; g < G; ++g) imgs[static_cast<size_t>(j * kMaxGatherGroups + g)] = sc.acc[static_cast<size_t>(g * L + j)].data();
-    // A thread per layer: a row is correlated as soon as the rows within the kernels' reach below
-    // it are gathered, while they are in the core's cache.
-#pragma omp parallel for schedule(dynamic) if (parallel)
-    for (std::int64_t j = 0; j < L; ++j) {
-      const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
-      int reach = 0;
-      for (int g = 0; g < G; ++g)
-        for (const KernelTap& kt : kernels_[static_cast<size_t>(g * L + j)].flipped) reach = std::max(reach, std::abs(kt.dr));
-      int next = 0;  // the next row to correlate
-      for (int row = 0; row < lg.height; ++row) {
-        gather_row(gather, lists[static_cast<size_t>(j)], j, row, blk, y, &imgs[static_cast<size_t>(j * kMaxGatherGroups)]);
-        for (; next < lg.height && next + reach <= row; ++next) correlate_adjoint_row(static_cast<size_t>(j), next, sc, x, C, blk);
-      }
-      for (; next < lg.height; ++next) correlate_adjoint_row(static_cast<size_t>(j), next, sc, x, C, blk);
-    }
-  }
-  // gather_pixels<kC, G> for G in 1..kMaxGatherGroups.
-  template <int kC, int... kG>
-  static GatherFn gather_fn_of(int G, std::integer_sequence<int, kG...>) {
-    GatherFn fn = nullptr;
-    ((G == kG + 1 ? (fn = &FastModel::gather_pixels<kC, kG + 1>, 0) : 0), ...);
-    return fn;
-  }
-  static GatherFn gather_fn(int C, int G) {
-    using Groups = std::make_integer_sequence<int, kMaxGatherGroups>;
-    return C == 3 ? gather_fn_of<3>(G, Groups{}) : gather_fn_of<1>(G, Groups{});
-  }
-  // Pixels lo..hi of layer row `row`: each of the kG groups' splat images there is its entries'
-  // weighted values summed from 0 in list order with fused multiply-adds, the operations of the
-  // splats (splat_weighted, splat_family3), so each element gets the splat's bits.
-  template <int kC, int kG>
-  static void gather_pixels(const FastModel& m, const GatherList& gl, const LayerGeometry& lg, int row, int lo, int hi,
-                            const float* y, float* const* imgs) {
-    std::int64_t delta[kG];
-    std::int64_t max_delta = 0;
-    for (int g = 0; g < kG; ++g) {
-      delta[g] = m.gather_delta_[static_cast<size_t>(g)] * kC;
-      max_delta = std::max(max_delta, m.gather_delta_[static_cast<size_t>(g)]);
-    }
-    const std::int32_t* from = gl.from.data();
-    const std::int32_t* rows = gl.row.data();
-    const float* weights = gl.weight.data();
-    const std::int64_t first = static_cast<std::int64_t>(row) * lg.width;
-#ifdef __AVX2__
-    if constexpr (kC == 3) {
-      // Four-float loads: the fourth lane (the next row's first value) is summed too and never
-      // stored. Only y's last row has no float after it: rows from `safe` on load three.
-      const std::int64_t safe = m.rows() - 1 - max_delta;
-      for (std::int64_t p = first + lo; p <= first + hi; ++p) {
-        __m128 a[kG];
-#pragma GCC unroll 8
-        for (int g = 0; g < kG; ++g) a[g] = _mm_setzero_ps();
-        for (std::int32_t e = from[p]; e < from[p + 1]; ++e) {
-          const __m128 w = _mm_set1_ps(weights[e]);
-          const float* v = y + static_cast<std::int64_t>(rows[e]) * 3;
-          if (rows[e] < safe) {
-#pragma GCC unroll 8
-            for (int g = 0; g < kG; ++g) a[g] = _mm_fmadd_ps(w, _mm_loadu_ps(v + delta[g]), a[g]);
-          } else {
-#pragma GCC unroll 8
-            for (int g = 0; g < kG; ++g) a[g] = _mm_fmadd_ps(w, _mm_setr_ps(v[delta[g]], v[delta[g] + 1], v[delta[g] + 2], 0.f), a[g]);
-          }
-        }
-#pragma GCC unroll 8
-        for (int g = 0; g < kG; ++g) {
-          float* out = imgs[g] + p * 3;
-          _mm_storel_pi(reinterpret_cast<__m64*>(out), a[g]);
-          _mm_store_ss(out + 2, _mm_movehl_ps(a[g], a[g]));
-        }
-      }
-      return;
-    }
-#endif
-    (void)max_delta;
-    for (std::int64_t p = first + lo; p <= first + hi; ++p) {
-      float a[kG][kC] = {};
-      for (std::int32_t e = from[p]; e < from[p + 1]; ++e) {
-        const float w = weights[e];
-        const float* v = y + static_cast<std::int64_t>(rows[e]) * kC;
-#pragma GCC unroll 8
-        for (int g = 0; g < kG; ++g)
-#pragma GCC unroll 4
-          for (int c = 0; c < kC; ++c) a[g][c] = std::fma(w, v[delta[g] + c], a[g][c]);
-      }
-      for (int g = 0; g < kG; ++g)
-        for (int c = 0; c < kC; ++c) imgs[g][p * kC + c] = a[g][c];
-    }
-  }
   static constexpr std::int64_t kWarpBlock = 1024;  // rows per unit of warp work (their taps fit in L1)
   static constexpr std::int64_t kRowPiece = 8192;   // make_block's rows per unit of parallel work
   // Batched products take up to this many channels (cv::filter2D's interleaved images); more go
@@ -1448,8 +1322,6 @@ class FastModel final : public ForwardModel {
   // The fused warp loops hold a family's views and a view's layers in small arrays.
   static constexpr size_t kMaxFusedViews = 16;
   static constexpr std::int64_t kMaxFusedLayers = 4;
-  // The adjoint gathers for up to this many focus groups (its sums are held in registers).
-  static constexpr int kMaxGatherGroups = 8;
 
   struct LayerGeometry {
     int width = 0, height = 0;
@@ -1506,16 +1378,6 @@ class FastModel final : public ForwardModel {
     std::vector<WarpItem> items;
     std::vector<int> first_row, last_row;  // [item * L + layer]; first > last: the item reads none
   };
-  // The splat turned around, for one layer (build_gather): pixel p's entries are [from[p],
-  // from[p + 1]), each a row of y (of the family's group-0 view; group g's is gather_delta_[g]
-  // rows on) and its bilinear weight. Why: the splat's read-modify-writes of neighbouring pixels
-  // wait on each other's stores; a gather sums a pixel in registers and writes it once, and only
-  // where the correlation reads.
-  struct GatherList {
-    std::vector<std::int32_t> from, row;
-    std::vector<float> weight;
-    std::vector<RowSpan> spans;  // [layer row]: what the full adjoint gathers (the touched spans)
-  };
   // The fast model's block (make_block below): its rows per family, and what their products read
   // and write. Each piece is the full model's, restricted: the blur on the layer pixels the block's
   // taps read, the warps and splats of its rows, the adjoint's correlation where it can reach the
@@ -1534,10 +1396,6 @@ class FastModel final : public ForwardModel {
     // each cut to the group's output span, and out_items are the rows that hold some.
     std::vector<std::vector<RowSpan>> column_runs;
     std::vector<std::vector<std::int32_t>> column_runs_from;
-    // [layer]: the pixels the adjoint gathers, as column_runs: the block's columns grown by the
-    // kernels' reach (the seers' mask), a superset of every pixel a block column's correlation reads.
-    std::vector<std::vector<RowSpan>> gather_runs;
-    std::vector<std::vector<std::int32_t>> gather_runs_from;
     std::vector<WorkItem> blur_items, out_items;
     std::vector<WarpItem> warp_items;
     ProductPlan product_plan;
@@ -1762,101 +1620,6 @@ class FastModel final : public ForwardModel {
     for (size_t f = 0; f < families_.size(); ++f)
       for (std::int64_t r0 = 0; r0 < R; r0 += kWarpBlock) warp_items_.push_back({static_cast<int>(f), r0, std::min(R, r0 + kWarpBlock)});
     product_plan_ = make_product_plan(warp_items_);
-  }
-
-  // Whether the adjoint can gather (adjoint_in_runs): every kernel summed directly, each family
-  // one view of every focus group, and a group's view the same number of rows from the family's
-  // group-0 view in every family (so one row index per entry serves all the groups).
-  void check_gather_layout() {
-    const size_t G = group_views_.size();
-    gather_layout_ = false;
-    gather_delta_.assign(G, 0);
-    if (!all_direct_ || G == 0 || G > static_cast<size_t>(kMaxGatherGroups) || rows() >= (std::int64_t{1} << 31)) return;
-    for (size_t f = 0; f < families_.size(); ++f) {
-      if (families_[f].size() != G) return;
-      std::vector<std::int64_t> offset(G, -1);
-      for (int v : families_[f]) {
-        const size_t g = static_cast<size_t>(view_group_[v]);
-        if (offset[g] >= 0) return;
-        offset[g] = view_offset(v);
-      }
-      for (size_t g = 0; g < G; ++g) {
-        const std::int64_t d = offset[g] - offset[0];
-        if (f == 0) gather_delta_[g] = d;
-        else if (d != gather_delta_[g]) return;
-      }
-    }
-    const std::int64_t entries = 4 * rows_per_view() * static_cast<std::int64_t>(families_.size());
-    gather_layout_ = entries < (std::int64_t{1} << 31);
-  }
-  std::uint64_t gather_list_bytes() const {
-    std::uint64_t b = 0;
-    for (const LayerGeometry& lg : layers_)
-      b += (static_cast<std::uint64_t>(lg.width) * lg.height + 1) * 4 + static_cast<std::uint64_t>(lg.height) * sizeof(RowSpan);
-    return b + static_cast<std::uint64_t>(rows_per_view()) * families_.size() * layers_.size() * 4 * 8;
-  }
-  // The gather lists, built on the first adjoint that uses them (a model that only applies, like a
-  // stream's fast targets, never pays for them).
-  const std::vector<GatherList>& gather_lists() const {
-    std::call_once(gather_once_, [this] { build_gather(); });
-    return gather_;
-  }
-  // Per layer pixel, the (row, weight) pairs the splat would add into it, in the splat's order: the
-  // product plan's (bands of kWarpBlock rows, then families, then rows), and a tap's four pixels in
-  // splat_weighted's order. Each weight is computed as the splats compute it, so a pixel summed by
-  // gather_pixels from 0 takes the same fused multiply-adds in the same order: the same bits.
-  void build_gather() const {
-    const std::int64_t L = num_layers(), R = rows_per_view();
-    const std::int64_t F = static_cast<std::int64_t>(families_.size());
-    gather_.assign(static_cast<size_t>(L), GatherList{});
-#pragma omp parallel for schedule(static) if (L > 1 && R * F > 32768)
-    for (std::int64_t j = 0; j < L; ++j) {
-      const LayerGeometry& lg = layers_[static_cast<size_t>(j)];
-      GatherList& gl = gather_[static_cast<size_t>(j)];
-      const std::int64_t pixels = static_cast<std::int64_t>(lg.width) * lg.height;
-      const std::int32_t sx = lg.step_x, sy = lg.step_y;
-      gl.from.assign(static_cast<size_t>(pixels) + 1, 0);
-      for (std::int64_t f = 0; f < F; ++f) {
-        const std::int32_t* idx = tap_index_.data() + (f * L + j) * R;
-        for (std::int64_t r = 0; r < R; ++r) {
-          const std::int32_t i = idx[r];
-          if (i == lg.zero_index) continue;
-          ++gl.from[static_cast<size_t>(i) + 1], ++gl.from[static_cast<size_t>(i + sx) + 1];
-          ++gl.from[static_cast<size_t>(i + sy) + 1], ++gl.from[static_cast<size_t>(i + sy + sx) + 1];
-        }
-      }
-      for (std::int64_t p = 0; p < pixels; ++p) gl.from[static_cast<size_t>(p) + 1] += gl.from[static_cast<size_t>(p)];
-      gl.row.resize(static_cast<size_t>(gl.from.back()));
-      gl.weight.resize(static_cast<size_t>(gl.from.back()));
-      std::vector<std::int32_t> next(gl.from.begin(), gl.from.end() - 1);
-      auto put = [&](std::int32_t pixel, std::int32_t row, float w) {
-        const std::int32_t e = next[static_cast<size_t>(pixel)]++;
-        gl.row[static_cast<size_t>(e)] = row, gl.weight[static_cast<size_t>(e)] = w;
-      };
-      std::vector<std::int64_t> first_view(static_cast<size_t>(F));  // the family's group-0 view's first row of y
-      for (std::int64_t f = 0; f < F; ++f)
-        for (int v : families_[static_cast<size_t>(f)])
-          if (view_group_[v] == 0) first_view[static_cast<size_t>(f)] = view_offset(v);
-      for (std::int64_t b0 = 0; b0 < R; b0 += kWarpBlock)
-        for (std::int64_t f = 0; f < F; ++f) {
-          const std::int64_t base = (f * L + j) * R;
-          for (std::int64_t r = b0; r < std::min(R, b0 + kWarpBlock); ++r) {
-            const std::int32_t i = tap_index_[static_cast<size_t>(base + r)];
-            if (i == lg.zero_index) continue;
-            const float tx = tap_fx_[static_cast<size_t>(base + r)], ty = tap_fy_[static_cast<size_t>(base + r)];
-            const auto [w00, w01, w10, w11] = bilinear_weights(tx, ty);
-            const std::int32_t row = static_cast<std::int32_t>(first_view[static_cast<size_t>(f)] + r);
-            put(i, row, w00), put(i + sx, row, w01), put(i + sy, row, w10), put(i + sy + sx, row, w11);
-          }
-        }
-      // The pixels to gather on each layer row for the full product: the touched spans of every group.
-      gl.spans.assign(static_cast<size_t>(lg.height), RowSpan{});
-      for (size_t g = 0; g < group_views_.size(); ++g)
-        for (int row = 0; row < lg.height; ++row) {
-          const RowSpan t = touched_[g * static_cast<size_t>(L) + static_cast<size_t>(j)][static_cast<size_t>(row)];
-          if (t.lo <= t.hi) gl.spans[static_cast<size_t>(row)].widen(t.lo, t.hi);
-        }
-    }
   }
 
   ProductPlan make_product_plan(const std::vector<WarpItem>& items) const {
@@ -2109,7 +1872,7 @@ class FastModel final : public ForwardModel {
     }
   }
   // A tap's four weights (its pixel, the right, the lower and the lower right neighbour): one
-  // expression for every splat and the gather lists, whose bits lean on their being the same.
+  // expression for every splat, whose paths' equal bits lean on their being the same.
   static std::array<float, 4> bilinear_weights(float tx, float ty) {
     return {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
   }
@@ -2231,10 +1994,6 @@ class FastModel final : public ForwardModel {
   std::vector<WarpItem> warp_items_;  // the full apply's: every family, in blocks of kWarpBlock rows
   ProductPlan product_plan_;  // the full products' (make_product_plan)
   bool all_direct_ = true;   // every kernel is summed directly (none goes through filter2D)
-  bool gather_layout_ = false;             // check_gather_layout: the adjoint may gather
-  std::vector<std::int64_t> gather_delta_;  // [group]: rows from a family's group-0 view to its group-g view
-  mutable std::once_flag gather_once_;
-  mutable std::vector<GatherList> gather_;  // [layer], built by gather_lists()
   mutable std::mutex pool_mutex_;
   mutable std::vector<std::unique_ptr<Scratch>> pool_;
 };
@@ -2247,16 +2006,8 @@ std::uint64_t estimate_model_bytes(ModelKind kind, const ModelSetup& setup) {
   const double L = static_cast<double>(setup.stack.layers.size());
   double cols = 0;
   for (const auto& l : setup.stack.layers) cols += static_cast<double>(l.sampling.pixel_count());
-  // Fast: 12 bytes per tap (index, fx, fy), an upper bound: views of one gaze share their taps. The
-  // adjoint's gather lists: 4 entries of 8 bytes per row of a family, which holds a view of each
-  // focus (so at least as many views as there are focal distances), and 4 bytes per layer pixel.
-  if (kind == ModelKind::kFast) {
-    std::vector<double> foci;
-    for (const auto& v : setup.views)
-      if (std::find(foci.begin(), foci.end(), v.focus_d) == foci.end()) foci.push_back(v.focus_d);
-    const double family_rows = rows / static_cast<double>(std::max<size_t>(1, foci.size()));
-    return static_cast<std::uint64_t>(rows * L * 12 + family_rows * L * 32 + cols * 4 + cols * 4 * 2 * 16);
-  }
+  // Fast: 12 bytes per tap (index, fx, fy), an upper bound: views of one gaze share their taps.
+  if (kind == ModelKind::kFast) return static_cast<std::uint64_t>(rows * L * 12 + cols * 4 * 2 * 16);
   // Exact, matrix-free: the plane maps only (rows are traced on the fly); the precomputed rows are
   // added by the model itself only when they fit its budget.
   double maps = 0;
