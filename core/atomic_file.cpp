@@ -48,6 +48,13 @@ Status write_file_atomic(const std::string& path, std::string_view contents) {
   return Status::Ok();
 }
 
+Status make_folder(const std::string& dir, const std::string& option) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return IoError(option + " '" + dir + "': cannot create the folder: " + ec.message());
+  return Status::Ok();
+}
+
 Result<std::string> read_file(const std::string& path, size_t max_bytes) {
   int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) {

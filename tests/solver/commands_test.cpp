@@ -2,6 +2,7 @@
 // keys, the folder's files, and errors on stderr with a non-zero exit and nothing on stdout.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -143,6 +144,35 @@ TEST_F(CommandsTest, ErrorsGoToStderrWithNothingOnStdout) {
             &rc);
   EXPECT_EQ(rc, 1);  // resource_exhausted before any allocation
   EXPECT_TRUE(out.empty());
+}
+
+// A command that writes its results after minutes of work makes its output folder first: a missing
+// folder is created, and one that cannot be (under a regular file) fails before the work, with
+// nothing on stdout and nothing written.
+TEST_F(CommandsTest, OutputFoldersAreMadeBeforeTheWork) {
+  int rc = 0;
+  const fs::path nested = dir_ / "a" / "b";
+  std::string out = run("OMP_WAIT_POLICY=passive " + bin_ + " bench --case realtime --no-baseline --no-quality --targets fast " +
+                            "--frames 2 --no-host-probe --out " + (nested / "bench.json").string() + " --json",
+                        &rc);
+  ASSERT_EQ(rc, 0);
+  EXPECT_TRUE(fs::exists(nested / "bench.json"));
+  EXPECT_EQ(nlohmann::json::parse(out), nlohmann::json::parse(std::ifstream(nested / "bench.json")));
+
+  const fs::path blocker = dir_ / "a_file";
+  std::ofstream(blocker) << "not a folder";
+  out = run(bin_ + " bench --case realtime --no-baseline --no-quality --targets fast --frames 2 --no-host-probe --out " +
+                (blocker / "bench.json").string() + " --json",
+            &rc);
+  EXPECT_EQ(rc, 1);
+  EXPECT_TRUE(out.empty());
+  const auto t0 = std::chrono::steady_clock::now();
+  out = run(bin_ + " tradeoff --out-dir " + (blocker / "sub").string() + " --json", &rc);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(rc, 1);
+  EXPECT_TRUE(out.empty());
+  // The whole study takes over a minute; refused up front, the command ends at once.
+  EXPECT_LT(seconds, 20.0);
 }
 
 // fro bench reports the host beside its figures: the OpenMP wait settings the run had (null where

@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <optional>
 #include <cstdio>
+#include <filesystem>
 #include <sstream>
 
 #include "core/atomic_file.h"
@@ -106,6 +107,11 @@ class BenchCommand final : public cli::Command {
            "what the shared host gave at the time, reported as \"host\")");
   }
   int run(const cli::Context& ctx) override {
+    // The --out file's folder first: a bad path fails now, not after the cases' minutes.
+    if (const std::string folder = std::filesystem::path(out_).parent_path().string(); !folder.empty()) {
+      Status st = make_folder(folder, "--out");
+      if (!st.ok()) return cli::fail(ctx, name(), st);
+    }
     Result<nlohmann::json> out = compute();
     if (!out.ok()) return cli::fail(ctx, name(), out.status());
     if (!out_.empty()) {

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "core/atomic_file.h"
 #include "capture/camera.h"
 #include "sim/rig.h"
 #include "tools/cli/command.h"
@@ -129,11 +130,7 @@ class CaptureCommand final : public cli::Command {
     if (timeout_ms_ < 1) return InvalidArgument("--timeout-ms must be >= 1, got " + std::to_string(timeout_ms_));
     if (max_timeouts_ < 0) return InvalidArgument("--max-timeouts must be >= 0, got " + std::to_string(max_timeouts_));
     FRO_ASSIGN_OR_RETURN(capture::CameraSettings s, settings());
-    if (!out_dir_.empty()) {
-      std::error_code ec;
-      std::filesystem::create_directories(out_dir_, ec);
-      if (ec) return IoError("--out '" + out_dir_ + "': cannot create the folder: " + ec.message());
-    }
+    if (!out_dir_.empty()) FRO_RETURN_IF_ERROR(make_folder(out_dir_, "--out"));
 
     FRO_ASSIGN_OR_RETURN(std::unique_ptr<capture::Camera> camera, open_camera());
     FRO_RETURN_IF_ERROR(camera->configure(s));

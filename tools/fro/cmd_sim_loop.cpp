@@ -6,7 +6,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <sstream>
 
 #include <opencv2/imgcodecs.hpp>
@@ -206,11 +205,7 @@ class SimLoopCommand final : public cli::Command {
     }
 
     FRO_ASSIGN_OR_RETURN(auto camera, cameras.open("sim:"));
-    if (!out_dir_.empty()) {
-      std::error_code ec;
-      std::filesystem::create_directories(out_dir_, ec);
-      if (ec) return IoError("--out " + out_dir_ + ": " + ec.message());
-    }
+    if (!out_dir_.empty()) FRO_RETURN_IF_ERROR(make_folder(out_dir_, "--out"));
 
     // 3. and 4. Capture at each angle; predict; compare.
     nlohmann::json per_angle = nlohmann::json::array();

@@ -172,6 +172,7 @@ class TradeoffCommand final : public cli::Command {
   Result<nlohmann::json> compute() {
     if (base_iterations_ < 1) return InvalidArgument("--base-iterations: must be >= 1");
     if (scale_ != 2 && scale_ != 4) return InvalidArgument("--scale: expected 2 or 4, got " + std::to_string(scale_));
+    if (!out_dir_.empty()) FRO_RETURN_IF_ERROR(make_folder(out_dir_, "--out-dir"));  // before the study's minutes
     bl::SceneGeometry g{layer_w(), layer_h(), {38.0, 19.0}, true, 1};  // grey: one channel per row keeps the table affordable
     const solver::Scene scene = bl::single_plane(g, 0.7);
     bl::QualityOptions q;
