@@ -322,9 +322,7 @@ Result<nlohmann::json> RigWorkbench::solve(const SolveRequest& request, JobConte
   }
   if (!request.out_dir.empty()) {
     const std::string dir = (fs::path(request.out_dir) / request.method).string();
-    std::error_code ec;
-    fs::create_directories(dir, ec);
-    if (ec) return IoError("solve.out_dir: cannot create " + dir + ": " + ec.message());
+    FRO_RETURN_IF_ERROR(make_folder(dir, "solve.out_dir"));
     FRO_RETURN_IF_ERROR(solver::write_layers(dir, result->layers));
     nlohmann::json solution = {{"problem", solver::to_json(spec)}, {"summary", summary}, {"scene", scene->source}};
     FRO_RETURN_IF_ERROR(solver::write_solution_json(dir, solution));
@@ -550,9 +548,7 @@ Result<nlohmann::json> RigWorkbench::sweep(const SweepRequest& request, JobConte
   const int total = static_cast<int>(methods.size() * request.angles_deg.size() * focus.size());
   calib::RigIo io = rig_->rig_io();
   FRO_ASSIGN_OR_RETURN(calib::RigSession session, calib::RigSession::open(io));
-  std::error_code ec;
-  fs::create_directories(request.out_dir, ec);
-  if (ec) return IoError("sweep.out_dir: cannot create " + request.out_dir + ": " + ec.message());
+  FRO_RETURN_IF_ERROR(make_folder(request.out_dir, "sweep.out_dir"));
   nlohmann::json captures = nlohmann::json::array();
   const auto t0 = Clock::now();
   int done = 0;

@@ -14,9 +14,7 @@ std::string layer_path(const std::string& dir, int j, bool linear) {
 }  // namespace
 
 Status write_layers(const std::string& dir, const std::vector<cv::Mat>& layers) {
-  std::error_code ec;
-  std::filesystem::create_directories(dir, ec);
-  if (ec) return IoError(dir + ": cannot create the output folder: " + ec.message());
+  FRO_RETURN_IF_ERROR(make_folder(dir, "layer folder"));
   for (size_t j = 0; j < layers.size(); ++j) {
     FRO_RETURN_IF_ERROR(write_png_display(layer_path(dir, static_cast<int>(j), false), layers[j]));
     FRO_RETURN_IF_ERROR(write_png_linear16(layer_path(dir, static_cast<int>(j), true), layers[j]));

@@ -6,8 +6,8 @@
 #include <filesystem>
 #include <sstream>
 
-#include "core/atomic_file.h"
 #include "capture/camera.h"
+#include "core/atomic_file.h"
 #include "sim/rig.h"
 #include "tools/cli/command.h"
 #include "tools/cli/parse.h"
